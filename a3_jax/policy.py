@@ -1,0 +1,107 @@
+"""The policy protocol A³ needs, action normalisation, and the Flax adapter.
+
+A policy is split the way π0 is: `encode` turns an observation into a context once per decision
+(π0's cached VLM prefix; here an observation encoder), and `velocity` is the action expert, called
+`K·num_steps + 2H·verify_steps` times per decision on that one context.
+"""
+
+import dataclasses
+from typing import Any, NamedTuple, Protocol, runtime_checkable
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+Array = jax.Array
+
+
+class Normalization(NamedTuple):
+    """Per-dimension action statistics: the policy works in `â = (a − mean) / std`.
+
+    `std` is also A³'s default acceptance threshold δ (in execution units), so δ = 1 in normalised
+    units. Both fields are `(A,)` float32.
+    """
+
+    mean: Array
+    std: Array
+
+    @classmethod
+    def identity(cls, action_dim: int) -> "Normalization":
+        return cls(jnp.zeros((action_dim,), jnp.float32), jnp.ones((action_dim,), jnp.float32))
+
+    def normalize(self, actions: Array) -> Array:
+        return (actions - self.mean) / self.std
+
+    def denormalize(self, actions: Array) -> Array:
+        return actions * self.std + self.mean
+
+
+@runtime_checkable
+class FlowPolicy(Protocol):
+    """What A³ needs from a flow-matching action-chunking policy.
+
+    Required: `horizon` (H) and `action_dim` (A), Python ints; `encode(params, obs) -> ctx` (any
+    pytree, computed once per decision); `velocity(params, ctx, x_t (H, A), t ()) -> (H, A)` in
+    normalised action units and openpi's time convention (see `a3_jax.flow`).
+
+    Optional, found by attribute: `normalization(params) -> Normalization` (identity if absent);
+    `attention(params, ctx, x_t, t) -> (heads, H, H)` action self-attention, for attention-based
+    baselines. Implementations must be hashable (they are static arguments of jitted functions).
+    """
+
+    horizon: int
+    action_dim: int
+
+    def encode(self, params: Any, obs: Any) -> Any: ...
+
+    def velocity(self, params: Any, ctx: Any, x_t: Array, t: Array) -> Array: ...
+
+
+def normalization(policy: FlowPolicy, params: Any) -> Normalization:
+    """The policy's action normalisation, or the identity when it defines none."""
+    fn = getattr(policy, "normalization", None)
+    return Normalization.identity(policy.action_dim) if fn is None else fn(params)
+
+
+class PolicyParams(NamedTuple):
+    """Parameters of a `FlaxPolicy`: the module's variables and the action normalisation."""
+
+    variables: Any
+    normalization: Normalization
+
+
+@dataclasses.dataclass(frozen=True)
+class FlaxPolicy:
+    """Turns a Flax linen module into a `FlowPolicy`.
+
+    The module must provide two methods (names configurable): `encode(obs) -> ctx` and
+    `velocity(ctx, x_t (H, A), t ()) -> (H, A)`; optionally `attention(ctx, x_t, t)`. Params are a
+    `PolicyParams`. A π0/openpi-style model plugs in the same way: its VLM prefix KV cache is the
+    context and its action expert is `velocity`.
+    """
+
+    module: nn.Module
+    horizon: int
+    action_dim: int
+    encode_method: str = "encode"
+    velocity_method: str = "velocity"
+    attention_method: str | None = None
+
+    def encode(self, params: PolicyParams, obs: Any) -> Any:
+        return self.module.apply(params.variables, obs, method=self.encode_method)
+
+    def velocity(self, params: PolicyParams, ctx: Any, x_t: Array, t: Array) -> Array:
+        return self.module.apply(params.variables, ctx, x_t, t, method=self.velocity_method)
+
+    def normalization(self, params: PolicyParams) -> Normalization:
+        return params.normalization
+
+    def __getattr__(self, name: str):
+        # `attention` exists only when the module names an attention method, so that strategies
+        # can discover the capability with `hasattr`.
+        method = self.__dict__.get("attention_method")
+        if name == "attention" and method is not None:
+            def attention(params: PolicyParams, ctx: Any, x_t: Array, t: Array) -> Array:
+                return self.module.apply(params.variables, ctx, x_t, t, method=method)
+            return attention
+        raise AttributeError(name)
