@@ -1,0 +1,196 @@
+"""Stage 3: mode-aware trajectory consensus (DESIGN §4.3, paper §3.2, Eq. 5).
+
+From the K induced trajectories: time-aligned distances, a fixed-shape clustering, cluster scores
+`S_c = p_c·exp(−Disp(c)/τ)`, the dominant mode `c*`, its medoid (the draft `k*`), and the per-step
+consensus `R_j = p_{c*}·exp(−(1/|c*|) Σ_{k∈c*} d_j(k, k*))`.
+
+Units. The caller passes unit-free states (`a3_jax.commit` divides each induced-state dim by the
+per-step action std σ_d of that dim, in execution units, times `A3Config.distance_scale`), so
+`d_j = 1` means the two trajectories are one typical action step apart at step j. The paper leaves
+units implicit; in metres every `R_j` would be ≈ `p_{c*}`. Clustering and dispersion use the
+per-step mean distance `D̄ = D/H` (symmetrised), so the threshold and τ keep their meaning across H;
+the medoid, an argmin, is the same under D and D̄.
+
+Clusters are labelled by their smallest member index, so labels are fixed-shape `(K,)` int32 and
+every tie (equal scores, equal medoid costs) resolves to the smallest index.
+"""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+Array = jax.Array
+
+METHODS = ("components", "average")
+
+
+class ModeConsensus(NamedTuple):
+    """Result of stage 3.
+
+    Attributes:
+      draft_index: () int32, k*, the medoid of the dominant mode.
+      consensus: (H,) float32, R_j ∈ [0, 1].
+      labels: (K,) int32, cluster id of each sample (= its cluster's smallest member index).
+      log_scores: (K,) float32, log S_c indexed by cluster id; −inf for ids that label no cluster.
+    """
+
+    draft_index: Array
+    consensus: Array
+    labels: Array
+    log_scores: Array
+
+
+def time_aligned_distance(states: Array, window: int) -> Array:
+    """`d[k, k', j] = min_{|Δ|≤w, 0≤j+Δ<H} ‖s[k, j] − s[k', j+Δ]‖²`.
+
+    Args:
+      states: `(K, H, P)` float, unit-free induced states.
+      window: w ≥ 0 (static); w ≥ H − 1 compares against every step.
+
+    Returns:
+      `(K, K, H)` float32; `d[k, k, j] = 0`; not symmetric in general.
+    """
+    if window < 0:
+        raise ValueError(f"window must be ≥ 0, got {window}")
+    h = states.shape[1]
+    sq = jnp.sum(jnp.square(states[:, None, :, None, :] - states[None, :, None, :, :]), axis=-1)
+    steps = jnp.arange(h)
+    band = jnp.abs(steps[:, None] - steps[None, :]) <= window  # (H, H): j, j + Δ
+    return jnp.min(jnp.where(band, sq, jnp.inf), axis=-1)
+
+
+def link_components(dist: Array, threshold: float) -> Array:
+    """Single-linkage clusters: connected components of the graph `dist ≤ threshold`.
+
+    Reachability is the transitive closure by ⌈log₂ K⌉ boolean matrix squarings, fixed shape.
+
+    Args:
+      dist: `(K, K)` symmetric, zero diagonal (non-finite entries never link).
+      threshold: ε ≥ 0.
+
+    Returns:
+      `(K,)` int32 labels, each the smallest index of the sample's component.
+    """
+    k = dist.shape[0]
+    reach = (dist <= threshold) | jnp.eye(k, dtype=bool)
+    for _ in range(max(1, (k - 1).bit_length())):
+        reach = reach | (reach.astype(jnp.float32) @ reach.astype(jnp.float32) > 0)
+    return jnp.argmax(reach, axis=1).astype(jnp.int32)
+
+
+def link_average(dist: Array, threshold: float) -> Array:
+    """Average-linkage agglomerative clusters, merging while the closest pair is ≤ `threshold`.
+
+    K − 1 rounds of a `fori_loop`; each merges the two clusters of least mean pairwise distance if
+    that mean is ≤ threshold (ties: the pair of smallest ids).
+
+    Args:
+      dist: `(K, K)` symmetric, zero diagonal.
+      threshold: ε ≥ 0.
+
+    Returns:
+      `(K,)` int32 labels, each the smallest index of the sample's cluster.
+    """
+    k = dist.shape[0]
+    ids = jnp.arange(k)
+    finite = jnp.isfinite(dist)
+    safe = jnp.where(finite, dist, 0.0)
+    unlinkable = (~finite).astype(jnp.float32)
+
+    def merge(_, labels):
+        member = (labels[None, :] == ids[:, None]).astype(jnp.float32)  # (cluster, sample)
+        size = member.sum(1)
+        total = member @ safe @ member.T
+        blocked = member @ unlinkable @ member.T
+        link = jnp.where(blocked > 0, jnp.inf, total / jnp.maximum(size[:, None] * size[None, :], 1))
+        valid = (size[:, None] > 0) & (size[None, :] > 0) & (ids[:, None] < ids[None, :])
+        link = jnp.where(valid, link, jnp.inf)
+        flat = jnp.argmin(link)
+        a, b = flat // k, flat % k
+        do = link[a, b] <= threshold
+        return jnp.where(do & (labels == b), a, labels)
+
+    return jax.lax.fori_loop(0, k - 1, merge, ids.astype(jnp.int32)).astype(jnp.int32)
+
+
+def cluster_scores(labels: Array, dist: Array, temperature: float) -> Array:
+    """`log S_c = log p_c − Disp(c)/τ` for every cluster id (paper Eq. after (4)).
+
+    `p_c = |c|/K`; `Disp(c)` is the mean of `dist` over ordered pairs of distinct members (0 for a
+    singleton). Computed in log space so no score underflows.
+
+    Args:
+      labels: `(K,)` int32 cluster ids.
+      dist: `(K, K)` symmetric, the distance the clustering used.
+      temperature: τ > 0.
+
+    Returns:
+      `(K,)` float32 log-scores indexed by cluster id, −inf where the id labels no sample.
+    """
+    k = labels.shape[0]
+    member = (labels[None, :] == jnp.arange(k)[:, None]).astype(jnp.float32)
+    size = member.sum(1)
+    pair_sum = jnp.einsum("ci,ij,cj->c", member, dist, member)
+    disp = jnp.where(size > 1, pair_sum / jnp.maximum(size * (size - 1), 1.0), 0.0)
+    return jnp.where(size > 0, jnp.log(jnp.maximum(size, 1.0) / k) - disp / temperature, -jnp.inf)
+
+
+def medoid(dist: Array, labels: Array, cluster: Array) -> Array:
+    """`k* = argmin_{k∈c} Σ_{k'∈c} dist[k, k']`, ties to the smallest index; () int32."""
+    inside = labels == cluster
+    cost = jnp.where(inside, jnp.sum(jnp.where(inside[None, :], dist, 0.0), axis=1), jnp.inf)
+    return jnp.argmin(cost).astype(jnp.int32)
+
+
+def consensus(d: Array, labels: Array, cluster: Array, draft_index: Array) -> Array:
+    """Per-step consensus `R_j = p_c · exp(−(1/|c|) Σ_{k∈c} d[k, k*, j])` (paper Eq. 5), (H,)."""
+    inside = labels == cluster
+    size = inside.sum()
+    mean_d = jnp.sum(jnp.where(inside[:, None], d[:, draft_index, :], 0.0), axis=0) / size
+    return (size / labels.shape[0]) * jnp.exp(-mean_d)
+
+
+def mode_consensus(states: Array, *, window: int, threshold: float, temperature: float,
+                   method: str = "components") -> ModeConsensus:
+    """The whole of stage 3 on unit-free induced states `(K, H, P)`.
+
+    Samples with non-finite states never link to others, and clusters holding one score −inf, so a
+    diverged sample cannot become the draft while a finite one exists.
+    """
+    if method not in METHODS:
+        raise ValueError(f"cluster method must be one of {METHODS}, got {method!r}")
+    k, h, _ = states.shape
+    d = time_aligned_distance(states, window)
+    finite = jnp.all(jnp.isfinite(states), axis=(1, 2))
+    pair_ok = finite[:, None] & finite[None, :]
+    mean_d = jnp.sum(d, axis=-1) / h
+    dist = jnp.where(pair_ok, 0.5 * (mean_d + mean_d.T), jnp.inf)
+    dist = jnp.where(jnp.eye(k, dtype=bool), 0.0, dist)
+    link = link_components if method == "components" else link_average
+    labels = link(dist, threshold)
+    scores = cluster_scores(labels, jnp.where(pair_ok, dist, 0.0), temperature)
+    has_bad = jnp.zeros((k,), bool).at[labels].max(~finite)
+    scores = jnp.where(has_bad, -jnp.inf, scores)
+    best = jnp.argmax(scores).astype(jnp.int32)
+    draft = medoid(dist, labels, best)
+    return ModeConsensus(draft, consensus(d, labels, best, draft), labels, scores)
+
+
+def mahalanobis_consensus(states: Array, eps: float = 1e-6) -> ModeConsensus:
+    """The authors' released-code consensus (no clustering), as an option.
+
+    Per step, each sample's confidence against the K-sample mean μ_j and per-dim variance σ²_j:
+    `conf[k, j] = exp(−½ Σ_p (s[k,j,p] − μ_jp)² / (σ²_jp + eps))`; the draft is the sample with the
+    most steps strictly above the per-step median confidence (ties: smallest index); the consensus is
+    the draft's confidence per step. Labels are all 0 (one cluster), log-scores 0 for it.
+    """
+    k = states.shape[0]
+    mu = jnp.mean(states, axis=0)
+    var = jnp.var(states, axis=0)
+    conf = jnp.exp(-0.5 * jnp.sum(jnp.square(states - mu) / (var + eps), axis=-1))  # (K, H)
+    above = jnp.sum(conf > jnp.median(conf, axis=0), axis=1)
+    draft = jnp.argmax(above).astype(jnp.int32)
+    labels = jnp.zeros((k,), jnp.int32)
+    scores = jnp.full((k,), -jnp.inf).at[0].set(0.0)
+    return ModeConsensus(draft, conf[draft], labels, scores)

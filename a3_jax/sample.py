@@ -1,0 +1,25 @@
+"""Stage 1: K candidate chunks from K independent noises, in one batched pass (DESIGN §4.1)."""
+
+import jax
+
+from a3_jax import flow
+
+Array = jax.Array
+
+
+def sample_chunks(velocity_fn: flow.VelocityFn, key: Array, num_samples: int, horizon: int,
+                  action_dim: int, num_steps: int) -> Array:
+    """Draws K chunks `A^(k)` from ε^(k) ~ N(0, I), vmapped over K with one shared context.
+
+    Args:
+      velocity_fn: `(x_t (H, A), t ()) -> (H, A)`, the policy's velocity on one fixed context.
+      key: PRNG key for the K noises.
+      num_samples: K ≥ 1 (static).
+      horizon, action_dim: H and A (static).
+      num_steps: Euler steps N (static).
+
+    Returns:
+      `(K, H, A)` chunks, normalised action units.
+    """
+    noise = jax.random.normal(key, (num_samples, horizon, action_dim))
+    return jax.vmap(lambda eps: flow.sample(velocity_fn, eps, num_steps))(noise)

@@ -1,0 +1,144 @@
+"""Stage 4: dual hierarchical verification by flow-matching inpainting (DESIGN §4.4, paper §3.3).
+
+For every position i two contexts are held at the draft while the rest is re-decoded:
+consensus-ordered invariance `C_inv_i = {j : R_j ranks above R_i}` (paper Eq. 6) and prefix-closed
+sequential consistency `C_seq_i = {j : j < i}` (Eq. 8). All queries are stacked into one batch and
+denoised in one vmapped loop, then each query's re-decoded action at its own position i is checked
+against the draft: `V_i = ∀ continuous d: |ã_{i,d} − a_{i,d}| < δ_d` (Eqs. 7, 9).
+
+Ranking. "j ranks above i" means `R_j > R_i`, or `R_j = R_i` and `j < i` (the paper's strict `>`
+leaves ties undefined; breaking them by position makes the order total, so exactly one position,
+the first in order, is verified with an empty invariance context).
+"""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from a3_jax import flow
+
+Array = jax.Array
+
+VERIFICATIONS = ("paper", "released")
+
+
+class Verification(NamedTuple):
+    """Result of stage 4.
+
+    Attributes:
+      v_inv: (H,) bool, V_inv per position.
+      v_seq: (H,) bool, V_seq per position.
+      redecoded_seq: (H, A) the sequential query's re-decoded action at each position (normalised;
+        the released code's "bonus" action; rows not verified hold the draft).
+    """
+
+    v_inv: Array
+    v_seq: Array
+    redecoded_seq: Array
+
+
+def contexts(consensus: Array) -> tuple[Array, Array]:
+    """Inpainting contexts of the 2H queries.
+
+    Args:
+      consensus: `(H,)` float, R_j.
+
+    Returns:
+      `(inv, seq)`, both `(H, H)` bool; row i marks the positions held fixed for query i:
+      `inv[i, j]` iff j ranks strictly above i in consensus order (ties: earlier position first);
+      `seq[i, j]` iff `j < i`.
+    """
+    h = consensus.shape[0]
+    pos = jnp.arange(h)
+    r_i, r_j = consensus[:, None], consensus[None, :]
+    inv = (r_j > r_i) | ((r_j == r_i) & (pos[None, :] < pos[:, None]))
+    seq = pos[None, :] < pos[:, None]
+    return inv, seq
+
+
+def consensus_rank(consensus: Array) -> Array:
+    """Rank of each position in consensus order (0 = highest R, ties to earlier), (H,) int32."""
+    inv, _ = contexts(consensus)
+    return jnp.sum(inv, axis=1).astype(jnp.int32)
+
+
+def reverify(velocity_fn: flow.VelocityFn, draft: Array, masks: Array, noise: Array,
+             num_steps: int) -> Array:
+    """Re-decodes the draft under Q contexts in one vmapped inpainting loop.
+
+    Args:
+      velocity_fn: `(x_t (H, A), t ()) -> (H, A)` of the verifier.
+      draft: `(H, A)` normalised draft.
+      masks: `(Q, H)` bool, True = held at the draft.
+      noise: `(Q, H, A)` one noise per query.
+      num_steps: verification Euler steps (static).
+
+    Returns:
+      `(Q, H, A)` re-decoded chunks.
+    """
+    return jax.vmap(lambda m, e: flow.inpaint(velocity_fn, e, draft, m, num_steps))(masks, noise)
+
+
+def accepted(redecoded: Array, draft: Array, positions: Array, delta: Array,
+             continuous_dims: int) -> Array:
+    """`V_q = ∀ d < continuous_dims: |redecoded[q, p_q, d] − draft[p_q, d]| < delta_d`, (Q,) bool.
+
+    Non-finite values never pass. `delta` is `(A,)` in normalised units (δ = 1 is one data std).
+    """
+    got = redecoded[jnp.arange(redecoded.shape[0]), positions, :continuous_dims]
+    want = draft[positions, :continuous_dims]
+    return jnp.all(jnp.abs(got - want) < delta[:continuous_dims], axis=-1)
+
+
+def stop_at_first_failure(passed: Array, rank: Array) -> Array:
+    """Keeps a pass only if every position ranked at or before it passed, (H,) bool."""
+    order = jnp.argsort(rank)
+    kept = jnp.cumprod(passed[order].astype(jnp.int32)).astype(bool)
+    return jnp.zeros_like(passed).at[order].set(kept)
+
+
+def verify_draft(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, key: Array, *,
+                 num_steps: int, delta: Array, continuous_dims: int, mode: str = "paper",
+                 shared_noise: bool = False) -> Verification:
+    """The whole of stage 4.
+
+    Args:
+      velocity_fn: the verifier's velocity on the decision's context.
+      draft: `(H, A)` normalised draft.
+      consensus: `(H,)` R_j.
+      key: PRNG key for the queries' noise.
+      num_steps: verification Euler steps (paper: 5).
+      delta: `(A,)` acceptance thresholds, normalised units.
+      continuous_dims: dims checked (the gripper dims come last and are skipped).
+      mode: `"paper"`: 2H queries, every position verified. `"released"`: as the authors' code,
+        position 0 is always accepted, 2(H − 1) queries verify positions 1 … H−1, and each list stops
+        at its first failure (invariance in consensus order, sequential in time order).
+      shared_noise: one noise for all queries instead of fresh noise per query.
+
+    Returns:
+      `Verification`.
+    """
+    if mode not in VERIFICATIONS:
+        raise ValueError(f"verification must be one of {VERIFICATIONS}, got {mode!r}")
+    h, a = draft.shape
+    first = 1 if mode == "released" else 0
+    positions = jnp.arange(first, h)
+    q = h - first
+    inv, seq = contexts(consensus)
+    masks = jnp.concatenate([inv[positions], seq[positions]], axis=0)
+    if shared_noise:
+        noise = jnp.broadcast_to(jax.random.normal(key, (h, a)), (2 * q, h, a))
+    else:
+        noise = jax.random.normal(key, (2 * q, h, a))
+    out = reverify(velocity_fn, draft, masks, noise, num_steps)
+    ok = accepted(out, draft, jnp.concatenate([positions, positions]), delta, continuous_dims)
+    head = jnp.ones((first,), bool)
+    v_inv = jnp.concatenate([head, ok[:q]])
+    v_seq = jnp.concatenate([head, ok[q:]])
+    redecoded_seq = draft.at[positions].set(out[q + jnp.arange(q), positions])
+    if mode == "released":
+        rank = jnp.where(jnp.arange(h) == 0, -1, consensus_rank(consensus))
+        v_inv = stop_at_first_failure(v_inv, rank)
+        v_seq = stop_at_first_failure(v_seq, jnp.arange(h))
+    return Verification(v_inv, v_seq, redecoded_seq)

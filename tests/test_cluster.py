@@ -1,0 +1,237 @@
+"""cluster.py: every piece of stage 3 against an independent NumPy transcription, plus known cases."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from a3_jax import cluster
+
+
+# ---- NumPy transcriptions of the paper's definitions ------------------------------------------
+
+def np_distance(s, w):
+    k, h, _ = s.shape
+    d = np.zeros((k, k, h))
+    for a in range(k):
+        for b in range(k):
+            for j in range(h):
+                d[a, b, j] = min(np.sum((s[a, j] - s[b, j + dl]) ** 2)
+                                 for dl in range(-w, w + 1) if 0 <= j + dl < h)
+    return d
+
+
+def np_components(dist, thr):
+    k = len(dist)
+    parent = list(range(k))
+
+    def root(i):
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    for a in range(k):
+        for b in range(k):
+            if dist[a, b] <= thr:
+                ra, rb = root(a), root(b)
+                parent[max(ra, rb)] = min(ra, rb)
+    comps = {}
+    for i in range(k):
+        comps.setdefault(root(i), []).append(i)
+    labels = np.zeros(k, int)
+    for members in comps.values():
+        labels[members] = min(members)
+    return labels
+
+
+def np_average(dist, thr):
+    clusters = [[i] for i in range(len(dist))]
+    while len(clusters) > 1:
+        best = None
+        for ia, ca in enumerate(clusters):
+            for cb in clusters[ia + 1:]:
+                link = np.mean([dist[i, j] for i in ca for j in cb])
+                key = (link, min(ca), min(cb))
+                if best is None or key < best[0]:
+                    best = (key, ca, cb)
+        if best[0][0] > thr:
+            break
+        best[1].extend(best[2])
+        clusters.remove(best[2])
+    labels = np.zeros(len(dist), int)
+    for c in clusters:
+        labels[c] = min(c)
+    return labels
+
+
+def np_mode_consensus(s, w, thr, tau, method):
+    k, h, _ = s.shape
+    d = np_distance(s, w)
+    big_d = d.sum(-1)
+    dist = (big_d + big_d.T) / (2 * h)
+    labels = (np_components if method == "components" else np_average)(dist, thr)
+    best_score, best = -np.inf, None
+    for c in sorted(set(labels)):
+        members = np.flatnonzero(labels == c)
+        n = len(members)
+        disp = 0.0 if n == 1 else sum(dist[a, b] for a in members for b in members if a != b) / (n * (n - 1))
+        score = (n / k) * np.exp(-disp / tau)
+        if score > best_score * (1 + 1e-6):
+            best_score, best = score, members
+    cost = [sum(big_d[a, b] + big_d[b, a] for b in best) for a in best]
+    draft = best[int(np.argmin(cost))]
+    r = (len(best) / k) * np.exp(-np.mean([d[m, draft] for m in best], axis=0))
+    return draft, r, labels
+
+
+def random_states(seed, k, h, p=3, scale=1.0):
+    return np.asarray(jax.random.normal(jax.random.key(seed), (k, h, p))) * scale
+
+
+# ---- tests -------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("k,h,w", [(1, 1, 0), (4, 6, 0), (5, 7, 1), (8, 10, 2), (6, 4, 10), (3, 1, 3)])
+def test_time_aligned_distance_matches_numpy(k, h, w):
+    s = random_states(k * h + w, k, h)
+    got = jax.jit(cluster.time_aligned_distance, static_argnums=1)(s, w)
+    np.testing.assert_allclose(got, np_distance(s, w), rtol=1e-5, atol=1e-5)
+
+
+def test_window_zero_is_plain_distance_and_wide_window_is_min_over_all_steps():
+    s = random_states(0, 4, 5)
+    np.testing.assert_allclose(cluster.time_aligned_distance(s, 0),
+                               ((s[:, None] - s[None]) ** 2).sum(-1), rtol=1e-5)
+    all_pairs = ((s[:, None, :, None] - s[None, :, None, :]) ** 2).sum(-1).min(-1)
+    np.testing.assert_allclose(cluster.time_aligned_distance(s, 5), all_pairs, rtol=1e-5)
+    np.testing.assert_allclose(cluster.time_aligned_distance(s, 99), all_pairs, rtol=1e-5)
+
+
+def test_time_alignment_forgives_a_phase_shift():
+    path = np.cumsum(np.ones((12, 2)), 0)
+    s = np.stack([path[:10], path[1:11]])  # same path, one step ahead
+    d0 = cluster.time_aligned_distance(s, 0)
+    d1 = cluster.time_aligned_distance(s, 1)
+    assert float(d0[0, 1].sum()) > 10
+    assert float(d1[0, 1, 1:].sum()) == 0.0 and float(d1[1, 0, :-1].sum()) == 0.0
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("thr", [0.0, 0.5, 2.0, 8.0])
+def test_linkage_matches_numpy(seed, thr):
+    s = random_states(seed, 8, 5)
+    d = np_distance(s, 1).sum(-1) / 5
+    dist = (d + d.T) / 2
+    np.testing.assert_array_equal(cluster.link_components(dist, thr), np_components(dist, thr))
+    np.testing.assert_array_equal(cluster.link_average(dist, thr), np_average(dist, thr))
+
+
+def test_cluster_scores_match_numpy_and_are_log_space():
+    labels = jnp.array([0, 0, 2, 0, 4, 2])
+    dist = np.asarray(jax.random.uniform(jax.random.key(0), (6, 6))) * 50.0
+    dist = (dist + dist.T) / 2
+    np.fill_diagonal(dist, 0)
+    got = np.asarray(cluster.cluster_scores(labels, dist, 0.01))  # exp(−Disp/τ) underflows
+    for c in range(6):
+        members = np.flatnonzero(np.asarray(labels) == c)
+        if len(members) == 0:
+            assert got[c] == -np.inf
+            continue
+        n = len(members)
+        disp = 0.0 if n == 1 else sum(dist[a, b] for a in members for b in members if a != b) / (n * (n - 1))
+        np.testing.assert_allclose(got[c], np.log(n / 6) - disp / 0.01, rtol=1e-5)
+    assert np.isfinite(got[[0, 2, 4]]).all()
+
+
+@pytest.mark.parametrize("method", ["components", "average"])
+@pytest.mark.parametrize("seed", range(8))
+def test_mode_consensus_matches_numpy_on_random_inputs(seed, method):
+    # Two or three loose groups so that every branch (merges, several clusters) is exercised.
+    centers = random_states(100 + seed, 3, 6, scale=3.0)
+    which = np.asarray(jax.random.randint(jax.random.key(seed), (8,), 0, 3))
+    s = centers[which] + random_states(seed, 8, 6, scale=0.4)
+    got = jax.jit(lambda x: cluster.mode_consensus(x, window=1, threshold=2.0, temperature=2.0,
+                                                   method=method))(s)
+    draft, r, labels = np_mode_consensus(s, 1, 2.0, 2.0, method)
+    np.testing.assert_array_equal(got.labels, labels)
+    assert int(got.draft_index) == draft
+    np.testing.assert_allclose(got.consensus, r, rtol=1e-4, atol=1e-6)
+
+
+def test_k1_is_its_own_draft_with_full_consensus():
+    got = cluster.mode_consensus(random_states(0, 1, 5), window=1, threshold=1.0, temperature=1.0)
+    assert int(got.draft_index) == 0
+    np.testing.assert_allclose(got.consensus, np.ones(5))
+
+
+def test_identical_samples_form_one_mode_with_full_consensus():
+    s = np.repeat(random_states(1, 1, 7), 8, axis=0)
+    got = cluster.mode_consensus(s, window=2, threshold=0.0, temperature=1.0)
+    np.testing.assert_array_equal(got.labels, np.zeros(8))
+    assert int(got.draft_index) == 0
+    np.testing.assert_allclose(got.consensus, np.ones(7))
+
+
+def test_one_outlier_is_excluded_from_the_mode_and_lowers_the_mass():
+    s = random_states(2, 8, 5, scale=0.05)
+    s[3] += 10.0
+    got = cluster.mode_consensus(s, window=1, threshold=1.0, temperature=2.0)
+    assert int(got.labels[3]) == 3 and (np.asarray(got.labels)[np.arange(8) != 3] == 0).all()
+    assert int(got.draft_index) != 3
+    assert np.all(np.asarray(got.consensus) <= 7 / 8 + 1e-6) and np.all(np.asarray(got.consensus) > 0.8)
+
+
+def test_heavier_mode_wins_and_equal_modes_break_ties_by_tightness_then_index():
+    a = random_states(3, 1, 6)
+    b = a + 20.0
+    s = np.concatenate([np.repeat(b, 3, 0), np.repeat(a, 5, 0)])  # b: 3 samples, a: 5 samples
+    got = cluster.mode_consensus(s, window=1, threshold=1.0, temperature=2.0)
+    assert int(got.draft_index) >= 3  # from the heavier mode a
+    np.testing.assert_allclose(got.consensus, np.full(6, 5 / 8), rtol=1e-6)
+    # Two equal-size modes, one tighter: the tighter wins.
+    jitter = random_states(4, 8, 6, scale=0.3)
+    s = np.concatenate([np.repeat(b, 4, 0) + jitter[:4], np.repeat(a, 4, 0) + 0.1 * jitter[4:]])
+    got = cluster.mode_consensus(s, window=1, threshold=8.0, temperature=2.0)
+    assert int(got.draft_index) >= 4
+    # Two identical-size, identical-spread modes: the one holding sample 0.
+    s = np.concatenate([np.repeat(b, 4, 0), np.repeat(a, 4, 0)])
+    got = cluster.mode_consensus(s, window=1, threshold=1.0, temperature=2.0)
+    assert int(got.draft_index) == 0
+
+
+def test_h1_and_consensus_falls_where_samples_scatter():
+    got = cluster.mode_consensus(random_states(5, 4, 1), window=3, threshold=100.0, temperature=2.0)
+    assert got.consensus.shape == (1,)
+    agree = np.zeros((8, 10, 2))
+    agree[:, 5:] = random_states(6, 8, 5, 2, scale=0.5)  # scatter after step 5
+    got = cluster.mode_consensus(agree, window=0, threshold=100.0, temperature=2.0)
+    r = np.asarray(got.consensus)
+    np.testing.assert_allclose(r[:5], 1.0)
+    assert (r[5:] < 0.9).all()
+
+
+def test_nonfinite_sample_never_becomes_the_draft():
+    s = random_states(7, 4, 5, scale=0.1)
+    s[0, 2] = np.nan
+    got = cluster.mode_consensus(s, window=1, threshold=1.0, temperature=2.0)
+    assert int(got.draft_index) != 0 and np.isfinite(np.asarray(got.consensus)).all()
+
+
+def test_mahalanobis_consensus_matches_numpy():
+    s = random_states(8, 8, 6)
+    mu, var = s.mean(0), s.var(0)
+    conf = np.exp(-0.5 * ((s - mu) ** 2 / (var + 1e-6)).sum(-1))
+    above = (conf > np.median(conf, 0)).sum(1)
+    draft = int(np.argmax(above))
+    got = cluster.mahalanobis_consensus(s)
+    assert int(got.draft_index) == draft
+    np.testing.assert_allclose(got.consensus, conf[draft], rtol=1e-4)
+    one = cluster.mahalanobis_consensus(s[:1])
+    assert int(one.draft_index) == 0 and np.allclose(one.consensus, 1.0)
+
+
+def test_bad_input_is_rejected():
+    with pytest.raises(ValueError, match="window"):
+        cluster.time_aligned_distance(jnp.zeros((2, 3, 1)), -1)
+    with pytest.raises(ValueError, match="method"):
+        cluster.mode_consensus(jnp.zeros((2, 3, 1)), window=0, threshold=1.0, temperature=1.0,
+                               method="kmeans")

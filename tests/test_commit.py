@@ -1,0 +1,232 @@
+"""commit.py: A³ end to end on analytic policies with known answers, and the API's guarantees."""
+
+import dataclasses
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import a3_jax
+from a3_jax import A3Config, commit
+from toy_policies import (BimodalPolicy, NanPolicy, NormalizedTargetPolicy, ParamTargetPolicy,
+                          TargetPolicy, keys)
+
+CONFIGS = {
+    "paper": A3Config(),
+    "average": A3Config(cluster_method="average"),
+    "released": A3Config.released(),
+}
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_deterministic_policy_commits_full_horizon(name):
+    policy = TargetPolicy(horizon=8, action_dim=4)
+    obs = jnp.array([0.3, -1.0, 2.0, 1.0])
+    out = commit(None, obs, jax.random.key(0), policy=policy, config=CONFIGS[name])
+    assert int(out.horizon) == 8 and bool(out.mask.all())
+    np.testing.assert_allclose(out.actions, jnp.broadcast_to(obs, (8, 4)), atol=1e-5)
+    assert out.actions.shape == (8, 4) and out.horizon.dtype == jnp.int32
+    assert out.info.labels.shape == (8,) and out.info.consensus.shape == (8,)
+
+
+@pytest.mark.parametrize("m", [0, 1, 3, 5])
+def test_agreement_up_to_m_commits_m(m):
+    policy = TargetPolicy(horizon=8, action_dim=4, scatter_from=m)
+    run = jax.jit(jax.vmap(lambda k: commit(None, jnp.zeros(4), k, policy=policy).horizon))
+    horizons = np.asarray(run(keys(40)))
+    assert (horizons >= max(m, 1)).all()  # the agreeing prefix always passes
+    assert np.mean(horizons == max(m, 1)) >= 0.85  # the first scattered position fails w.h.p.
+
+
+def test_bimodal_policy_drafts_from_the_heavier_mode():
+    policy = BimodalPolicy()
+    config = A3Config(num_samples=8)
+
+    def decide(key):
+        out = commit(None, jnp.zeros(3), key, policy=policy, config=config)
+        sample_key, _ = jax.random.split(key)
+        noise = jax.random.normal(sample_key, (8, policy.horizon, policy.action_dim))
+        plus = jnp.sum(noise[:, 0, 0] > policy.split)  # how many samples went to mode +c
+        return out.actions[0, 0], plus, out.info.consensus
+
+    draft, plus, consensus = jax.jit(jax.vmap(decide))(keys(64, seed=1))
+    draft, plus = np.asarray(draft), np.asarray(plus)
+    decided = plus != 4
+    assert decided.sum() > 40
+    np.testing.assert_array_equal(np.sign(draft[decided]), np.where(plus[decided] > 4, 1, -1))
+    # Consensus is the heavier mode's mass when it is internally deterministic.
+    share = np.maximum(plus, 8 - plus) / 8
+    np.testing.assert_allclose(np.asarray(consensus)[decided, 0], share[decided], rtol=1e-5)
+
+
+def test_nfe_counts_velocity_calls_and_encode_runs_once_per_decision():
+    calls = {"encode": 0, "velocity": 0}
+
+    def count(name):
+        def bump():
+            calls[name] += 1
+        return bump
+
+    @dataclasses.dataclass(frozen=True)
+    class Counting(TargetPolicy):
+        def encode(self, params, obs):
+            jax.debug.callback(count("encode"))
+            return super().encode(params, obs)
+
+        def velocity(self, params, ctx, x_t, t):
+            jax.debug.callback(count("velocity"))
+            return super().velocity(params, ctx, x_t, t)
+
+    for config in (A3Config(num_samples=4, num_steps=3, verify_steps=2), A3Config.released()):
+        for key in keys(2):
+            calls.update(encode=0, velocity=0)
+            policy = Counting(horizon=5, action_dim=3)
+            out = commit(None, jnp.zeros(3), key, policy=policy, config=config)
+            jax.block_until_ready(out)
+            assert calls["encode"] == 1
+            assert int(out.info.nfe) == config.nfe(5)
+    assert A3Config(num_samples=8, num_steps=10, verify_steps=5).nfe(10) == 8 * 10 + 2 * 10 * 5
+    assert A3Config.released(num_samples=8, num_steps=10, verify_steps=5).nfe(10) == 80 + 2 * 9 * 5
+
+
+def test_same_key_same_decision_and_one_trace_per_shape():
+    policy = TargetPolicy(horizon=6, action_dim=3, scatter_from=2)
+
+    @jax.jit
+    @chex.assert_max_traces(n=1)
+    def decide(obs, key):
+        return commit(None, obs, key, policy=policy)
+
+    chex.clear_trace_counter()
+    a = decide(jnp.zeros(3), jax.random.key(3))
+    b = decide(jnp.zeros(3), jax.random.key(3))
+    decide(jnp.ones(3), jax.random.key(4))  # new values, same shapes: no retrace
+    chex.assert_trees_all_equal(a, b)
+
+
+def test_vmap_and_scan_agree_with_single_calls():
+    policy = TargetPolicy(horizon=6, action_dim=3, scatter_from=3)
+    obs = jax.random.normal(jax.random.key(5), (4, 3))
+    ks = keys(4, seed=6)
+    batched = jax.vmap(lambda o, k: commit(None, o, k, policy=policy))(obs, ks)
+
+    def body(carry, xs):
+        o, k = xs
+        out = commit(None, o, k, policy=policy)
+        return carry + out.horizon, out
+
+    total, scanned = jax.lax.scan(body, jnp.int32(0), (obs, ks))
+    for i in range(4):
+        single = commit(None, obs[i], ks[i], policy=policy)
+        np.testing.assert_allclose(batched.actions[i], single.actions, atol=1e-6)
+        assert int(batched.horizon[i]) == int(single.horizon) == int(scanned.horizon[i])
+    assert int(total) == int(batched.horizon.sum())
+
+
+def test_normalisation_is_undone_on_output_and_delta_is_in_std_units():
+    policy = NormalizedTargetPolicy(horizon=6, action_dim=3, scatter_from=None)
+    params = {"mean": jnp.array([1.0, -2.0, 0.0]), "std": jnp.array([0.1, 10.0, 1.0])}
+    out = commit(params, jnp.full(3, 0.5), jax.random.key(7), policy=policy)
+    np.testing.assert_allclose(out.actions, jnp.broadcast_to(0.5 * params["std"] + params["mean"], (6, 3)),
+                               rtol=1e-5)
+    assert int(out.horizon) == 6
+
+
+def test_separate_verifier_params_are_used_for_verification():
+    policy = ParamTargetPolicy(horizon=6, action_dim=3)
+    params = {"target": jnp.zeros((6, 3))}
+    agree = commit(params, jnp.zeros(3), jax.random.key(8), policy=policy, verifier_params=params)
+    assert int(agree.horizon) == 6
+    far = {"target": jnp.full((6, 3), 3.0)}
+    disagree = commit(params, jnp.zeros(3), jax.random.key(8), policy=policy, verifier_params=far)
+    assert int(disagree.horizon) == 1 and not bool(disagree.info.v_seq.any())
+    other = commit(params, jnp.zeros(3), jax.random.key(8), policy=policy,
+                   verifier=ParamTargetPolicy(horizon=6, action_dim=3), verifier_params=far)
+    assert int(other.horizon) == 1
+
+
+def test_bonus_action_commits_the_redecoded_action_at_the_first_failure():
+    policy = TargetPolicy(horizon=8, action_dim=4, scatter_from=3)
+    config = A3Config(bonus_action=True)
+    plain = jax.vmap(lambda k: commit(None, jnp.zeros(4), k, policy=policy))(keys(16))
+    bonus = jax.vmap(lambda k: commit(None, jnp.zeros(4), k, policy=policy, config=config))(keys(16))
+    np.testing.assert_array_equal(bonus.horizon, np.minimum(plain.horizon + 1, 8))
+    at = np.asarray(plain.horizon)
+    changed = ~np.isclose(np.asarray(bonus.actions)[np.arange(16), at],
+                          np.asarray(plain.actions)[np.arange(16), at]).all(-1)
+    assert changed[at < 8].all()  # the bonus is the verifier's re-decoding, not the draft
+
+
+def test_nonfinite_policy_commits_min_horizon_and_is_flagged():
+    for config in (A3Config(), A3Config(min_horizon=2), A3Config.released()):
+        out = commit(None, jnp.zeros(4), jax.random.key(9), policy=NanPolicy(), config=config)
+        assert bool(out.info.nonfinite)
+        assert int(out.horizon) == config.min_horizon
+
+
+def test_max_and_min_horizon_clamp():
+    policy = TargetPolicy(horizon=8, action_dim=4)
+    out = commit(None, jnp.zeros(4), jax.random.key(10), policy=policy, config=A3Config(max_horizon=5))
+    assert int(out.horizon) == 5 and int(out.mask.sum()) == 5
+    scatter = TargetPolicy(horizon=8, action_dim=4, scatter_from=0)
+    out = commit(None, jnp.zeros(4), jax.random.key(10), policy=scatter, config=A3Config(min_horizon=3))
+    assert int(out.horizon) == 3
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    ({"num_samples": 0}, "num_samples"),
+    ({"verify_steps": 0}, "verify_steps"),
+    ({"delta_scale": 0.0}, "delta_scale"),
+    ({"delta_scale": -1.0}, "delta_scale"),
+    ({"window": -1}, "window"),
+    ({"min_horizon": 4, "max_horizon": 3}, "min_horizon"),
+    ({"temperature": 0.0}, "temperature"),
+    ({"cluster_method": "kmeans"}, "cluster_method"),
+    ({"consensus": "vote"}, "consensus"),
+    ({"num_samples": 2.5}, "int"),
+])
+def test_bad_config_is_rejected(kwargs, match):
+    with pytest.raises((ValueError, TypeError), match=match):
+        A3Config(**kwargs)
+
+
+def test_bad_calls_are_rejected_at_trace_time():
+    policy = TargetPolicy(horizon=6, action_dim=3)
+    obs, key = jnp.zeros(3), jax.random.key(0)
+    with pytest.raises(ValueError, match="max_horizon"):
+        commit(None, obs, key, policy=policy, config=A3Config(max_horizon=7))
+    with pytest.raises(ValueError, match="min_horizon"):
+        commit(None, obs, key, policy=policy, config=A3Config(min_horizon=7))
+    with pytest.raises(ValueError, match="gripper_dims"):
+        commit(None, obs, key, policy=policy, config=A3Config(gripper_dims=3))
+    with pytest.raises(TypeError, match="key"):
+        commit(None, obs, jnp.zeros(3), policy=policy)
+
+    @dataclasses.dataclass(frozen=True)
+    class WrongShape(TargetPolicy):
+        def velocity(self, params, ctx, x_t, t):
+            return super().velocity(params, ctx, x_t, t)[:-1]
+
+    with pytest.raises(ValueError, match=r"velocity returned shape \(5, 3\)"):
+        commit(None, obs, key, policy=WrongShape(horizon=6, action_dim=3))
+
+    @dataclasses.dataclass(frozen=True)
+    class IntVelocity(TargetPolicy):
+        def velocity(self, params, ctx, x_t, t):
+            return jnp.zeros(x_t.shape, jnp.int32)
+
+    with pytest.raises(TypeError, match="floating"):
+        commit(None, obs, key, policy=IntVelocity(horizon=6, action_dim=3))
+    with pytest.raises(ValueError, match="verifier"):
+        commit(None, obs, key, policy=policy, verifier=TargetPolicy(horizon=5, action_dim=3))
+    with pytest.raises(ValueError, match="action_scale"):
+        commit(None, obs, key, policy=policy, config=A3Config(action_scale=(1.0, 1.0)))
+
+
+def test_config_is_hashable_and_public_names_exist():
+    assert hash(A3Config()) == hash(A3Config())
+    assert A3Config(action_scale=[0.1, 0.1, 1.0]).action_scale == (0.1, 0.1, 1.0)
+    for name in a3_jax.__all__:
+        assert hasattr(a3_jax, name)

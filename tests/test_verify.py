@@ -1,0 +1,122 @@
+"""verify.py: contexts, the batched re-decoding, the acceptance test and the released-code lists."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from a3_jax import flow, verify
+
+H, A = 6, 3
+
+
+def np_contexts(r):
+    h = len(r)
+    order = sorted(range(h), key=lambda j: (-r[j], j))  # consensus order, ties to earlier
+    rank = {j: n for n, j in enumerate(order)}
+    inv = np.array([[rank[j] < rank[i] for j in range(h)] for i in range(h)])
+    seq = np.array([[j < i for j in range(h)] for i in range(h)])
+    return inv, seq
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_contexts_match_numpy(seed):
+    r = np.array(jax.random.uniform(jax.random.key(seed), (H,)))
+    r[2] = r[4]  # a tie
+    inv, seq = jax.jit(verify.contexts)(r)
+    want_inv, want_seq = np_contexts(r)
+    np.testing.assert_array_equal(inv, want_inv)
+    np.testing.assert_array_equal(seq, want_seq)
+    # Exactly one position (the first in consensus order) has an empty invariance context.
+    assert int((np.asarray(inv).sum(1) == 0).sum()) == 1
+
+
+def test_contexts_of_equal_consensus_are_sequential_and_h1_is_empty():
+    inv, seq = verify.contexts(jnp.ones(H))
+    np.testing.assert_array_equal(inv, seq)
+    inv, seq = verify.contexts(jnp.ones(1))
+    assert inv.shape == (1, 1) and not bool(inv.any() | seq.any())
+
+
+def test_reverify_is_one_inpaint_per_query():
+    keys = jax.random.split(jax.random.key(0), 3)
+    draft = jax.random.normal(keys[0], (H, A))
+    masks = jax.random.bernoulli(keys[1], 0.5, (2 * H, H))
+    noise = jax.random.normal(keys[2], (2 * H, H, A))
+    field = lambda x, t: jnp.tanh(x.mean(0, keepdims=True) - x) * t  # couples positions
+    got = verify.reverify(field, draft, masks, noise, 5)
+    for q in range(2 * H):
+        np.testing.assert_allclose(got[q], flow.inpaint(field, noise[q], draft, masks[q], 5),
+                                   rtol=1e-5, atol=1e-6)
+
+
+def test_accepted_checks_own_position_on_continuous_dims_only():
+    draft = np.zeros((H, A), np.float32)
+    red = np.zeros((4, H, A), np.float32)
+    red[0, 1, 0] = 0.99   # query 0 checks position 1: passes (< 1)
+    red[1, 2, 1] = 1.0    # query 1 checks position 2: fails (not < 1)
+    red[2, 3, 2] = 50.0   # query 2 checks position 3: gripper dim only, ignored
+    red[3, 0, 0] = np.nan  # query 3 checks position 0: NaN fails
+    red[3, 4, 0] = 50.0   # other positions are never read
+    got = verify.accepted(red, draft, jnp.array([1, 2, 3, 0]), jnp.ones(A), 2)
+    np.testing.assert_array_equal(got, [True, False, True, False])
+
+
+def test_verify_draft_on_a_context_free_field():
+    """The exact field toward `target` re-decodes `target` whatever the context: V_i = |target_i − draft_i| < δ."""
+    target = jax.random.normal(jax.random.key(1), (H, A))
+    draft = target.at[3, 0].add(2.0).at[5, 1].add(0.5)
+    field = lambda x, t: (x - target) / t
+    out = verify.verify_draft(field, draft, jnp.linspace(1, 0, H), jax.random.key(2), num_steps=5,
+                              delta=jnp.ones(A), continuous_dims=A - 1)
+    want = np.array([True, True, True, False, True, True])
+    np.testing.assert_array_equal(out.v_inv, want)
+    np.testing.assert_array_equal(out.v_seq, want)
+    np.testing.assert_allclose(out.redecoded_seq, target, atol=1e-5)
+    tight = verify.verify_draft(field, draft, jnp.linspace(1, 0, H), jax.random.key(2), num_steps=5,
+                                delta=jnp.full(A, 0.4), continuous_dims=A - 1)
+    np.testing.assert_array_equal(tight.v_seq, [True, True, True, False, True, False])
+
+
+def test_released_mode_accepts_position_0_and_stops_each_list_at_its_first_failure():
+    target = jax.random.normal(jax.random.key(3), (H, A))
+    draft = target.at[0, 0].add(5.0).at[2, 0].add(5.0)  # positions 0 and 2 would fail
+    field = lambda x, t: (x - target) / t
+    consensus = jnp.array([0.9, 0.5, 0.95, 0.3, 0.8, 0.1])  # order: 2, 0, 4, 1, 3, 5
+    out = verify.verify_draft(field, draft, consensus, jax.random.key(4), num_steps=5,
+                              delta=jnp.ones(A), continuous_dims=A - 1, mode="released")
+    # Sequential list (time order, position 0 accepted): 0 ✓, 1 ✓, 2 ✗ → stop.
+    np.testing.assert_array_equal(out.v_seq, [True, True, False, False, False, False])
+    # Invariance list: position 0 accepted, then consensus order 2 ✗ → stop for all others.
+    np.testing.assert_array_equal(out.v_inv, [True, False, False, False, False, False])
+
+
+def test_stop_at_first_failure_matches_numpy():
+    for seed in range(10):
+        passed = np.asarray(jax.random.bernoulli(jax.random.key(seed), 0.7, (H,)))
+        rank = np.asarray(jax.random.permutation(jax.random.key(seed + 100), H))
+        want = np.array([all(passed[j] for j in range(H) if rank[j] <= rank[i]) for i in range(H)])
+        np.testing.assert_array_equal(verify.stop_at_first_failure(passed, rank), want)
+
+
+def test_shared_noise_uses_one_noise_for_all_queries():
+    """With equal consensus, inv and seq contexts coincide; one shared noise makes their verdicts
+    identical, fresh noise makes them differ somewhere on a field whose output depends on ε."""
+    target = jnp.zeros((H, A))
+    field = lambda x, t: x - target  # x_0 ≈ e^{-1}·ε: the verdict depends on the noise
+    run = lambda key, shared: verify.verify_draft(
+        field, target, jnp.ones(H), key, num_steps=3, delta=jnp.full(A, 0.4), continuous_dims=A,
+        shared_noise=shared)
+    differ = 0
+    for seed in range(8):
+        shared = run(jax.random.key(seed), True)
+        np.testing.assert_array_equal(shared.v_inv, shared.v_seq)
+        fresh = run(jax.random.key(seed), False)
+        differ += int((np.asarray(fresh.v_inv) != np.asarray(fresh.v_seq)).any())
+    assert differ > 0
+
+
+def test_unknown_mode_is_rejected():
+    with pytest.raises(ValueError, match="verification"):
+        verify.verify_draft(lambda x, t: x, jnp.zeros((H, A)), jnp.ones(H), jax.random.key(5),
+                            num_steps=3, delta=jnp.ones(A), continuous_dims=A, mode="tree")

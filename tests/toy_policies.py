@@ -1,0 +1,77 @@
+"""Analytic flow policies whose A³ decision is known, shared by the tests."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from a3_jax.policy import Normalization
+
+
+@dataclasses.dataclass(frozen=True)
+class TargetPolicy:
+    """Flows every noise exactly onto `target = obs` broadcast over the chunk: deterministic.
+
+    Positions ≥ `scatter_from` get the zero field instead, so they stay at their noise: samples
+    agree up to `scatter_from` and scatter (std 1, normalised units) beyond it.
+    """
+
+    horizon: int = 8
+    action_dim: int = 4
+    scatter_from: int | None = None
+
+    def encode(self, params, obs):
+        return jnp.broadcast_to(obs, (self.horizon, self.action_dim))
+
+    def velocity(self, params, ctx, x_t, t):
+        v = (x_t - ctx) / t
+        if self.scatter_from is None:
+            return v
+        free = jnp.arange(self.horizon)[:, None] >= self.scatter_from
+        return jnp.where(free, 0.0, v)
+
+
+@dataclasses.dataclass(frozen=True)
+class BimodalPolicy:
+    """Noise with first entry above `split` flows to mode +c, the rest to mode −c.
+
+    P(mode +c) = P(ε > split) for ε ~ N(0, 1); each sample's mode is the sign of its first entry.
+    """
+
+    horizon: int = 8
+    action_dim: int = 3
+    split: float = -0.674  # P(ε > split) ≈ 0.75
+    c: float = 2.0
+
+    def encode(self, params, obs):
+        return obs
+
+    def velocity(self, params, ctx, x_t, t):
+        target = jnp.where(x_t[0, 0] > self.split, self.c, -self.c) * jnp.ones_like(x_t)
+        return (x_t - target) / t
+
+
+@dataclasses.dataclass(frozen=True)
+class NormalizedTargetPolicy(TargetPolicy):
+    """`TargetPolicy` with action normalisation carried in its params."""
+
+    def normalization(self, params):
+        return Normalization(params["mean"], params["std"])
+
+
+@dataclasses.dataclass(frozen=True)
+class NanPolicy(TargetPolicy):
+    def velocity(self, params, ctx, x_t, t):
+        return jnp.full_like(x_t, jnp.nan)
+
+
+@dataclasses.dataclass(frozen=True)
+class ParamTargetPolicy(TargetPolicy):
+    """Target = params["target"]: separate verifier params can disagree with the sampler."""
+
+    def velocity(self, params, ctx, x_t, t):
+        return (x_t - params["target"]) / t
+
+
+def keys(n, seed=0):
+    return jax.random.split(jax.random.key(seed), n)
