@@ -1,0 +1,218 @@
+"""The jitted rollout harness: N environments, one `lax.scan` over time, adaptive horizons.
+
+Each environment executes its queue of committed actions; when the queue runs out it asks the
+strategy for a new decision. Policy compute follows the decisions actually needed: at every step the
+environments that need a decision are moved to the front (a stable sort) and served in batches of a
+fixed `capacity` C by a `while` loop that runs ⌈count/C⌉ times. The compute spent is
+`Σ_t ⌈count_t/C⌉·C` lanes against `Σ_t count_t` decisions needed; `Rollout.spent / Rollout.needed`
+is the waste ratio (1 = none).
+
+Randomness is a pure function of (key, environment id, decision index), so a run's per-episode
+results do not depend on the batch, the capacity or how environments are sharded.
+"""
+
+import functools
+import math
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from a3_jax.eval import queue as queues
+
+Array = jax.Array
+
+
+class EpisodeStats(NamedTuple):
+    """Per-environment results, all `(N,)` unless noted.
+
+    Attributes:
+      success: bool, success was reached before the time limit.
+      steps: int32, control steps executed (steps to success where successful).
+      decisions: int32, strategy calls (forward calls).
+      horizon_sum: int32, sum of committed horizons (mean horizon = horizon_sum / decisions).
+      nfe: int32, velocity evaluations.
+      horizon_counts: `(N, H)` int32, how many decisions committed each horizon 1 … H.
+    """
+
+    success: Array
+    steps: Array
+    decisions: Array
+    horizon_sum: Array
+    nfe: Array
+    horizon_counts: Array
+
+
+class Trace(NamedTuple):
+    """Per-step record of the first M environments (for plots), `(M, T)` each.
+
+    Attributes:
+      env_ids: `(M,)` int32 the traced environments' ids.
+      horizon: int32, the horizon committed at that step (0 where no decision was made).
+      phase: int32, the task phase (`state.info["phase"]`: 0 free space, 1 contact-critical).
+      active: bool, the episode was still running.
+    """
+
+    env_ids: Array
+    horizon: Array
+    phase: Array
+    active: Array
+
+
+class Rollout(NamedTuple):
+    """Result of a rollout: `stats`, `trace`, and `spent`/`needed` policy lanes (() int32 each)."""
+
+    stats: EpisodeStats
+    trace: Trace
+    spent: Array
+    needed: Array
+
+
+class _Carry(NamedTuple):
+    env: Any
+    queue: queues.Queue
+    strategy: Any
+    stats: EpisodeStats
+    spent: Array
+    needed: Array
+
+
+def default_capacity(num_envs: int) -> int:
+    """C = ⌈N/32⌉: with at least 4 batches per step whenever ≥ N/8 environments decide, the
+    rounding waste stays ≤ 25 %, and each batch is still large enough to fill a GPU at N ≳ 10⁴."""
+    return max(1, math.ceil(num_envs / 32))
+
+
+def _where_active(active: Array, new, old):
+    """Per-environment select over pytrees whose leaves lead with the N axis."""
+    def pick(a, b):
+        return jnp.where(active.reshape(active.shape + (1,) * (a.ndim - 1)), a, b)
+
+    return jax.tree_util.tree_map(pick, new, old)
+
+
+def decision_key(key: Array, env_id: Array, decision: Array) -> Array:
+    """The key of an environment's n-th decision: `fold_in(fold_in(key, env_id), n)`."""
+    return jax.random.fold_in(jax.random.fold_in(key, env_id), decision)
+
+
+def reset_key(key: Array, env_id: Array) -> Array:
+    """The reset key of an environment: `fold_in(key, env_id)`."""
+    return jax.random.fold_in(key, env_id)
+
+
+def make_rollout(env, strategy, num_envs: int, *, capacity: int | None = None,
+                 observe: Callable[[Array], Any] | None = None, trace_envs: int = 0,
+                 num_steps: int | None = None) -> Callable[..., Rollout]:
+    """Builds a pure `run(params, key, env_ids, strategy_state) -> Rollout` (jit it yourself).
+
+    Args:
+      env: an environment with `reset(key)`, `step(state, action)`, `episode_length`; states with
+        `obs`, `done`, `success` and `info["phase"]`.
+      strategy: a `Strategy` (`init`, `plan`), its policy's chunks `(H, A)`.
+      num_envs: N (static).
+      capacity: C, decisions served per policy batch; default `default_capacity(N)`.
+      observe: maps one environment observation to the policy's observation; default identity.
+      trace_envs: M, how many of the first environments to trace per step (0: none).
+      num_steps: T, control steps; default `env.episode_length`.
+
+    `run` takes `env_ids (N,)` int32 (the global ids of these environments; they seed them) and a
+    per-environment `strategy_state` (leaves `(N, …)`); see `rollout` for the usual call.
+    """
+    c = default_capacity(num_envs) if capacity is None else int(capacity)
+    if not 1 <= c:
+        raise ValueError(f"capacity must be ≥ 1, got {capacity}")
+    c = min(c, num_envs)
+    t_max = env.episode_length if num_steps is None else int(num_steps)
+    m = min(trace_envs, num_envs)
+    h, a = strategy.policy.horizon, strategy.policy.action_dim
+    observe = (lambda o: o) if observe is None else observe
+    rounds = math.ceil(num_envs / c)
+    plan = jax.vmap(strategy.plan, in_axes=(None, 0, 0, 0))
+
+    def run(params, key: Array, env_ids: Array, strategy_state) -> Rollout:
+        reset_root, plan_root = jax.random.split(key)
+        env_state = jax.vmap(lambda i: env.reset(reset_key(reset_root, i)))(env_ids)
+        zeros = jnp.zeros((num_envs,), jnp.int32)
+        stats = EpisodeStats(jnp.zeros((num_envs,), bool), zeros, zeros, zeros, zeros,
+                             jnp.zeros((num_envs, h), jnp.int32))
+        carry = _Carry(env_state, queues.empty(num_envs, h, a), strategy_state, stats,
+                       jnp.int32(0), jnp.int32(0))
+
+        def serve(i, carry: _Carry, order: Array, count: Array) -> _Carry:
+            slot = i * c + jnp.arange(c)
+            valid = slot < count
+            lanes = jnp.where(valid, order[slot], 0)
+            obs = jax.vmap(observe)(carry.env.obs[lanes])
+            keys = jax.vmap(decision_key, in_axes=(None, 0, 0))(
+                plan_root, env_ids[lanes], carry.stats.decisions[lanes])
+            state_in = jax.tree_util.tree_map(lambda x: x[lanes], carry.strategy)
+            commitment, state_out = plan(params, obs, keys, state_in)
+            target = jnp.where(valid, lanes, num_envs)  # out of range: dropped
+            horizon = commitment.horizon.astype(jnp.int32)
+            s = carry.stats
+            stats = s._replace(
+                decisions=s.decisions.at[target].add(1, mode="drop"),
+                horizon_sum=s.horizon_sum.at[target].add(horizon, mode="drop"),
+                nfe=s.nfe.at[target].add(commitment.info.nfe, mode="drop"),
+                horizon_counts=s.horizon_counts.at[target, horizon - 1].add(1, mode="drop"))
+            strategy = jax.tree_util.tree_map(lambda x, y: x.at[target].set(y, mode="drop"),
+                                              carry.strategy, state_out)
+            return carry._replace(queue=queues.load(carry.queue, target, commitment.actions, horizon),
+                                  strategy=strategy, stats=stats)
+
+        def step(carry: _Carry, _):
+            active = ~carry.env.done
+            need = queues.needs_decision(carry.queue, carry.env.done)
+            count = jnp.sum(need, dtype=jnp.int32)
+            order = jnp.argsort(~need, stable=True).astype(jnp.int32)
+            order = jnp.concatenate([order, jnp.zeros((rounds * c - num_envs,), jnp.int32)])
+            n_rounds = (count + c - 1) // c
+            carry = jax.lax.fori_loop(0, n_rounds, lambda i, cr: serve(i, cr, order, count), carry)
+            decided = need  # every environment that needed a decision got one this step
+            action = queues.current_action(carry.queue)
+            stepped = jax.vmap(env.step)(carry.env, action)
+            env_state = _where_active(active, stepped, carry.env)
+            s = carry.stats
+            stats = s._replace(success=s.success | (active & env_state.success),
+                               steps=s.steps + active.astype(jnp.int32))
+            record = (jnp.where(decided, carry.queue.length, 0)[:m],
+                      env_state.info["phase"][:m].astype(jnp.int32), active[:m])
+            carry = carry._replace(env=env_state, queue=queues.advance(carry.queue, active),
+                                   stats=stats, spent=carry.spent + n_rounds * c,
+                                   needed=carry.needed + count)
+            return carry, record
+
+        carry, (horizon, phase, active) = jax.lax.scan(step, carry, None, length=t_max)
+        trace = Trace(env_ids[:m], horizon.T, phase.T, active.T)
+        return Rollout(carry.stats, trace, carry.spent, carry.needed)
+
+    return run
+
+
+@functools.lru_cache(maxsize=32)
+def compiled_rollout(env, strategy, num_envs: int, capacity: int | None = None, observe=None,
+                     trace_envs: int = 0, num_steps: int | None = None):
+    """`jax.jit(make_rollout(...))`, cached on its (hashable) arguments so repeated runs reuse it."""
+    return jax.jit(make_rollout(env, strategy, num_envs, capacity=capacity, observe=observe,
+                                trace_envs=trace_envs, num_steps=num_steps))
+
+
+def initial_states(strategy, num_envs: int):
+    """`strategy.init()` broadcast to N environments (leaves `(N, …)`)."""
+    return jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (num_envs,) + jnp.shape(x)),
+                                  strategy.init())
+
+
+def rollout(env, strategy, params, key: Array, num_envs: int, *, strategy_state=None,
+            capacity: int | None = None, observe=None, trace_envs: int = 0,
+            num_steps: int | None = None) -> Rollout:
+    """Runs N episodes on the default device in one jitted call (environment ids 0 … N−1).
+
+    `strategy_state` defaults to `initial_states(strategy, N)`; pass
+    `strategies.grid_states(H, N)[0]` with `Fixed(policy, None)` to run the fixed-horizon grid.
+    """
+    run = compiled_rollout(env, strategy, num_envs, capacity, observe, trace_envs, num_steps)
+    if strategy_state is None:
+        strategy_state = initial_states(strategy, num_envs)
+    return run(params, key, jnp.arange(num_envs, dtype=jnp.int32), strategy_state)
