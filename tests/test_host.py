@@ -1,0 +1,69 @@
+"""eval/host.py: the host-loop runner on a gymnasium vector env, and against the jitted harness."""
+
+import gymnasium as gym
+import jax
+import math
+import numpy as np
+
+from a3_jax import A3Config, strategies
+from a3_jax.eval.host import JaxVectorEnv, run_host
+from a3_jax.eval.rollout import rollout
+from toy_env import PointPolicy, PointReach
+
+
+class GymPointReach(gym.Env):
+    """`PointReach` written for gymnasium in NumPy: a 2-D point, a goal, a time limit."""
+
+    observation_space = gym.spaces.Box(-2, 2, (4,), np.float32)
+    action_space = gym.spaces.Box(-1, 1, (3,), np.float32)
+
+    def __init__(self, episode_length=20, speed=0.1, tolerance=0.05):
+        self.episode_length, self.speed, self.tolerance = episode_length, speed, tolerance
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.pos = self.np_random.uniform(-1, 1, 2)
+        self.goal = self.np_random.uniform(-1, 1, 2)
+        self.t = 0
+        return self._obs(), {}
+
+    def _obs(self):
+        return np.concatenate([self.pos, self.goal]).astype(np.float32)
+
+    def step(self, action):
+        self.pos = self.pos + np.clip(action[:2], -1, 1) * self.speed
+        self.t += 1
+        success = bool(np.linalg.norm(self.pos - self.goal) < self.tolerance)
+        return self._obs(), 0.0, success, self.t >= self.episode_length, {"is_success": success}
+
+
+def make_vec(n, **kwargs):
+    return gym.vector.SyncVectorEnv([lambda: GymPointReach(**kwargs) for _ in range(n)])
+
+
+def test_fixed_horizon_on_a_gymnasium_vector_env():
+    policy = PointPolicy(horizon=5, stall=True)
+    for l in (1, 2, 5):
+        stats = run_host(make_vec(3), strategies.Fixed(policy, l), None, jax.random.key(0), 20, seed=1)
+        np.testing.assert_array_equal(stats.decisions, math.ceil(20 / l))
+        assert not stats.success.any() and (stats.steps == 20).all()
+
+
+def test_a3_reaches_goals_on_a_gymnasium_vector_env():
+    policy = PointPolicy(horizon=5)
+    stats = run_host(make_vec(4, episode_length=40), strategies.A3(policy), None, jax.random.key(1),
+                     40, seed=2)
+    assert stats.success.all()
+    assert (stats.horizon_sum >= stats.decisions).all() and (stats.decisions >= 1).all()
+    np.testing.assert_array_equal(stats.horizon_counts.sum(1), stats.decisions)
+
+
+def test_host_runner_equals_jitted_harness_on_a_jax_env():
+    env = PointReach(episode_length=20)
+    policy = PointPolicy(horizon=5, scatter_from=2)
+    strategy = strategies.A3(policy, A3Config(num_samples=4, num_steps=4, verify_steps=2))
+    key = jax.random.key(3)
+    jitted = rollout(env, strategy, None, key, 6)
+    host = run_host(JaxVectorEnv(env, key, 6), strategy, None, key, env.episode_length)
+    for name, a, b in zip(jitted.stats._fields, jitted.stats, host):
+        np.testing.assert_array_equal(np.asarray(a), b, err_msg=name)
