@@ -1,0 +1,113 @@
+"""The figures people look at, from a results file: the success/forward-calls trade-off, committed
+horizon over an episode with contact phases marked, and the horizon histogram."""
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from a3_jax.eval import results  # noqa: E402
+
+
+def _fixed_horizon(row: dict) -> int | None:
+    name = row["strategy"]
+    return int(name.split(":", 1)[1]) if name.startswith("fixed:") else None
+
+
+def tradeoff(rows: list[dict], path: Path, title: str = "") -> Path:
+    """Success rate (± 95 % CI) against forward calls per episode: the fixed-horizon curve, labelled
+    by l, and where each adaptive strategy lands (the paper's Fig. 3)."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    fixed = sorted((r for r in rows if _fixed_horizon(r)), key=_fixed_horizon)
+    if fixed:
+        x = [r["forward_calls"] for r in fixed]
+        y = [100 * r["success_rate"] for r in fixed]
+        err = [[100 * (r["success_rate"] - r["ci95_low"]) for r in fixed],
+               [100 * (r["ci95_high"] - r["success_rate"]) for r in fixed]]
+        ax.errorbar(x, y, yerr=err, marker="o", color="tab:gray", capsize=2, label="fixed horizon l")
+        for r, xi, yi in zip(fixed, x, y):
+            ax.annotate(str(_fixed_horizon(r)), (xi, yi), textcoords="offset points", xytext=(4, 4),
+                        fontsize=8, color="tab:gray")
+    for r, color in zip((r for r in rows if not _fixed_horizon(r)), ("tab:red", "tab:blue", "tab:green")):
+        ax.errorbar([r["forward_calls"]], [100 * r["success_rate"]],
+                    yerr=[[100 * (r["success_rate"] - r["ci95_low"])], [100 * (r["ci95_high"] - r["success_rate"])]],
+                    marker="*", markersize=14, color=color, capsize=3,
+                    label=f"{r['strategy']} (mean l = {r['mean_horizon']:.1f})")
+    ax.set_xscale("log")
+    ax.set_xlabel("forward calls per episode")
+    ax.set_ylabel("success rate (%)")
+    ax.set_title(title or "success vs inference cost")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def horizon_over_episode(trace: dict, horizon: int, path: Path, title: str = "", max_envs: int = 4) -> Path:
+    """Committed horizon at each decision over an episode, contact-critical phases shaded."""
+    h_all = np.asarray(trace["horizon"])
+    phase_all, active_all = np.asarray(trace["phase"]), np.asarray(trace["active"])
+    count = min(max_envs, len(h_all))
+    fig, axes = plt.subplots(count, 1, figsize=(7, 1.6 * count + 0.6), sharex=True, squeeze=False)
+    for ax, h, phase, active, env_id in zip(axes[:, 0], h_all, phase_all, active_all, trace["env_ids"]):
+        steps = np.arange(len(h))
+        live = int(active.sum())
+        contact = (phase == 1) & active
+        ax.fill_between(steps, 0, horizon + 0.5, where=contact, step="post", color="tab:orange",
+                        alpha=0.25, linewidth=0, label="contact-critical phase")
+        made = (h > 0) & active
+        ax.bar(steps[made], h[made], width=h[made], align="edge", color="tab:blue", alpha=0.35,
+               edgecolor="tab:blue", label="committed prefix")
+        ax.plot(steps[made], h[made], "o", color="tab:blue", markersize=3)
+        ax.axvline(live, color="k", linewidth=0.8, linestyle=":")
+        ax.set_ylim(0, horizon + 0.5)
+        ax.set_ylabel(f"env {int(env_id)}\nl*", fontsize=8)
+    axes[0, 0].legend(fontsize=7, loc="upper right")
+    axes[-1, 0].set_xlabel("control step")
+    fig.suptitle(title or "committed horizon over an episode", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def horizon_histogram(rows: list[dict], path: Path, title: str = "") -> Path:
+    """How often each horizon 1 … H was committed, per adaptive strategy."""
+    adaptive = [r for r in rows if not _fixed_horizon(r)]
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    width = 0.8 / max(1, len(adaptive))
+    for i, r in enumerate(adaptive):
+        hist = np.asarray(r["horizon_hist"], float)
+        ax.bar(np.arange(1, len(hist) + 1) + i * width - 0.4 + width / 2, hist / max(hist.sum(), 1),
+               width=width, label=r["strategy"])
+    ax.set_xlabel("committed horizon l*")
+    ax.set_ylabel("fraction of decisions")
+    ax.set_title(title or "committed horizons")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_results(path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
+    """Draws every figure a results file supports next to it (or into `out_dir`); returns the PNGs."""
+    path = Path(path)
+    payload = results.read(path)
+    out = Path(out_dir) if out_dir else path.parent
+    out.mkdir(parents=True, exist_ok=True)
+    stem, rows = path.stem, payload["rows"]
+    name = payload["meta"].get("task", "")
+    made = [tradeoff(rows, out / f"{stem}_tradeoff.png", f"{name}: success vs forward calls")]
+    if any(not _fixed_horizon(r) for r in rows):
+        made.append(horizon_histogram(rows, out / f"{stem}_horizons.png", f"{name}: committed horizons"))
+    for strategy, trace in payload.get("traces", {}).items():
+        made.append(horizon_over_episode(trace, payload["meta"]["horizon"],
+                                         out / f"{stem}_{strategy}_episode.png",
+                                         f"{name}: {strategy} horizon over an episode"))
+    return made

@@ -1,0 +1,132 @@
+"""Evaluation results: per-strategy summaries, the printed table, versioned JSON and CSV files.
+
+A results file is JSON with `{"format": FORMAT, "meta": {...}, "rows": [...], "traces": {...}}`
+and a CSV of the rows beside it. Files are written to a temporary name and renamed, so an
+interrupted evaluation leaves either the complete file or none.
+"""
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from a3_jax.eval.rollout import EpisodeStats
+
+FORMAT = "a3_jax.results/1"
+CSV_FIELDS = ("task", "perturb", "strategy", "episodes", "success_rate", "ci95_low", "ci95_high",
+              "mean_horizon", "forward_calls", "nfe_per_episode", "mean_steps",
+              "latency_ms", "inference_s_per_episode")
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion (95 % for z = 1.96)."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def summarize(stats: EpisodeStats, strategy: str, **fields) -> dict:
+    """One row from per-episode stats (NumPy arrays): success ± 95 % CI, mean committed horizon
+    (over decisions), forward calls, NFE and steps per episode, the horizon histogram."""
+    n = int(np.size(stats.success))
+    wins = int(np.sum(stats.success))
+    lo, hi = wilson_interval(wins, n)
+    decisions = int(np.sum(stats.decisions))
+    return {
+        **fields,
+        "strategy": strategy,
+        "episodes": n,
+        "success_rate": wins / max(n, 1),
+        "ci95_low": lo,
+        "ci95_high": hi,
+        "mean_horizon": float(np.sum(stats.horizon_sum)) / max(decisions, 1),
+        "forward_calls": decisions / max(n, 1),
+        "nfe_per_episode": float(np.mean(stats.nfe)),
+        "mean_steps": float(np.mean(stats.steps)),
+        "horizon_hist": np.asarray(stats.horizon_counts).sum(0).astype(int).tolist(),
+    }
+
+
+def split_by(stats: EpisodeStats, groups: np.ndarray) -> dict[int, EpisodeStats]:
+    """Per-group stats, e.g. the fixed-horizon grid split by each environment's horizon."""
+    groups = np.asarray(groups)
+    return {int(g): EpisodeStats(*(np.asarray(x)[groups == g] for x in stats))
+            for g in np.unique(groups)}
+
+
+def with_latency(row: dict, latency_s: float | None) -> dict:
+    """Adds the per-decision latency and the inference time per episode it implies."""
+    if latency_s is None:
+        return {**row, "latency_ms": None, "inference_s_per_episode": None}
+    return {**row, "latency_ms": 1e3 * latency_s,
+            "inference_s_per_episode": latency_s * row["forward_calls"]}
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def rows_csv(rows: list[dict]) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=CSV_FIELDS, extrasaction="ignore")
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
+def write(path: str | Path, meta: dict, rows: list[dict], traces: dict | None = None) -> Path:
+    """Writes `path` (JSON) and `path` with suffix .csv, each atomically; returns the JSON path."""
+    path = Path(path)
+    payload = {"format": FORMAT, "meta": meta, "rows": rows, "traces": traces or {}}
+    _atomic_write(path.with_suffix(".csv"), rows_csv(rows))
+    _atomic_write(path, json.dumps(payload, indent=1, default=_jsonable))
+    return path
+
+
+def _jsonable(x):
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"not JSON serialisable: {type(x)}")
+
+
+def read(path: str | Path) -> dict:
+    """Reads a results file, checking its format version."""
+    payload = json.loads(Path(path).read_text())
+    if payload.get("format") != FORMAT:
+        raise ValueError(f"{path}: not an a3_jax results file of format {FORMAT!r} "
+                         f"(found {payload.get('format')!r})")
+    return payload
+
+
+def table(rows: list[dict]) -> str:
+    """The table people read: success ± CI, mean horizon, forward calls, inference time."""
+    head = f"{'task':<20} {'strategy':<12} {'episodes':>8} {'success':>16} {'horizon':>8} " \
+           f"{'calls/ep':>9} {'ms/call':>8} {'infer s/ep':>10}"
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        half = 100 * (r["ci95_high"] - r["ci95_low"]) / 2
+        succ = f"{100 * r['success_rate']:5.1f} ± {half:4.1f} %"
+        ms = "-" if r.get("latency_ms") is None else f"{r['latency_ms']:.2f}"
+        inf = "-" if r.get("inference_s_per_episode") is None else f"{r['inference_s_per_episode']:.3f}"
+        task = r.get("task", "") + (f" [{r['perturb']}]" if r.get("perturb") else "")
+        lines.append(f"{task:<20} {r['strategy']:<12} {r['episodes']:>8} {succ:>16} "
+                     f"{r['mean_horizon']:>8.2f} {r['forward_calls']:>9.1f} {ms:>8} {inf:>10}")
+    return "\n".join(lines)

@@ -1,0 +1,70 @@
+"""eval/results.py and eval/plots.py: summaries, atomic versioned files, figures."""
+
+import json
+
+import numpy as np
+import pytest
+
+from a3_jax.eval import plots, results
+from a3_jax.eval.rollout import EpisodeStats
+
+
+def stats(n=10, wins=7, h=5):
+    rng = np.random.default_rng(0)
+    decisions = rng.integers(1, 10, n)
+    counts = np.zeros((n, h), int)
+    for i, d in enumerate(decisions):
+        counts[i] = np.bincount(rng.integers(0, h, d), minlength=h)
+    return EpisodeStats(np.arange(n) < wins, rng.integers(5, 30, n), decisions,
+                        (counts * np.arange(1, h + 1)).sum(1), decisions * 30, counts)
+
+
+def test_wilson_interval_known_values():
+    lo, hi = results.wilson_interval(7, 10)
+    assert abs(lo - 0.3968) < 1e-3 and abs(hi - 0.8922) < 1e-3
+    assert results.wilson_interval(0, 20)[0] == 0.0 and results.wilson_interval(20, 20)[1] == 1.0
+
+
+def test_summarize_and_split():
+    s = stats()
+    row = results.summarize(s, "a3", task="push")
+    assert row["success_rate"] == 0.7 and row["episodes"] == 10
+    assert row["mean_horizon"] == pytest.approx(s.horizon_sum.sum() / s.decisions.sum())
+    assert row["forward_calls"] == pytest.approx(s.decisions.mean())
+    assert sum(row["horizon_hist"]) == s.decisions.sum()
+    parts = results.split_by(s, np.arange(10) % 2 + 1)
+    assert sorted(parts) == [1, 2] and parts[1].success.shape == (5,)
+    timed = results.with_latency(row, 0.002)
+    assert timed["inference_s_per_episode"] == pytest.approx(0.002 * row["forward_calls"])
+
+
+def test_files_are_complete_or_absent(tmp_path, monkeypatch):
+    rows = [results.summarize(stats(), "a3", task="push", perturb="")]
+    path = results.write(tmp_path / "r.json", {"task": "push", "horizon": 5}, rows)
+    assert results.read(path)["rows"][0]["strategy"] == "a3"
+    assert (tmp_path / "r.csv").read_text().splitlines()[0].startswith("task,perturb,strategy")
+
+    def broken(*args, **kwargs):
+        raise KeyboardInterrupt  # the evaluation is interrupted while writing
+
+    monkeypatch.setattr(json, "dumps", broken)
+    with pytest.raises(KeyboardInterrupt):
+        results.write(tmp_path / "new.json", {}, rows)
+    assert not (tmp_path / "new.json").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".new.json")]
+    monkeypatch.undo()
+    (tmp_path / "bad.json").write_text(json.dumps({"format": "other"}))
+    with pytest.raises(ValueError, match="format"):
+        results.read(tmp_path / "bad.json")
+
+
+def test_plots_are_drawn(tmp_path):
+    rows = [results.summarize(stats(wins=w), f"fixed:{l}", task="push") for l, w in ((1, 9), (3, 8), (5, 5))]
+    rows.append(results.summarize(stats(wins=9), "a3", task="push"))
+    t = 30
+    trace = {"env_ids": [0, 1], "horizon": np.tile([3, 0, 0], (2, 10)),
+             "phase": (np.arange(t) > 15)[None].repeat(2, 0).astype(int), "active": np.ones((2, t), bool)}
+    path = results.write(tmp_path / "res.json", {"task": "push", "horizon": 5}, rows, {"a3": trace})
+    made = plots.plot_results(path)
+    assert len(made) == 3 and all(p.exists() and p.stat().st_size > 1000 for p in made)
+    print(results.table(rows))
