@@ -4,9 +4,19 @@ import argparse
 import sys
 
 
+def _demo(args: argparse.Namespace) -> int:
+    from a3_jax import demo
+
+    print(demo.run(decisions=args.decisions, seed=args.seed))
+    return 0
+
+
 def _add_commands(sub: argparse._SubParsersAction) -> None:
     """Registers every subcommand; each sets `func(args) -> int` as its handler."""
-    del sub  # subcommands are added by the issues that build them (demo, collect, train, eval, plot)
+    p = sub.add_parser("demo", help="A³ decisions on an analytic policy with a known answer")
+    p.add_argument("--decisions", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_demo)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,106 @@
+"""Latency of `a3_jax.commit` against one plain chunk sample with the same policy.
+
+For each (H, K): the median wall time of (a) one plain sample (encode + `num_steps` Euler steps at
+batch 1, the fixed-horizon baseline's call), (b) the K-sample stage alone, (c) the whole A³
+decision, and (d) the clustering stage alone on states of the same shape. Verification is then
+roughly (c) − (b) − (d). The policy is the reference transformer action expert with random weights
+(`--preset large` is a realistic action-expert size). Results go to a JSON file with the device.
+
+    python benchmarks/commit_latency.py --out benchmarks/results/commit_latency.json
+"""
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from a3_jax import A3Config, cluster, commit, models
+from a3_jax.sample import sample_chunks
+from a3_jax.strategies import sample_chunk
+
+
+def median_time(fn, args_for, repeats: int) -> float:
+    """Median seconds of `fn(*args_for(i))` after two warm-up calls; each call is synced."""
+    for i in range(2):
+        jax.block_until_ready(fn(*args_for(i)))
+    times = []
+    for i in range(repeats):
+        args = args_for(i + 2)
+        start = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def measure(preset: str, horizon: int, k: int, num_steps: int, verify_steps: int, repeats: int,
+            action_dim: int = 7, obs_dim: int = 32) -> dict:
+    config = models.preset(preset, horizon=horizon, action_dim=action_dim, obs_dim=obs_dim, num_tasks=1)
+    policy = models.make_policy(config)
+    params = models.init_params(config, jax.random.key(0))
+    a3 = A3Config(num_samples=k, num_steps=num_steps, verify_steps=verify_steps)
+    keys = jax.random.split(jax.random.key(1), repeats + 2)
+    obs = [models.make_obs(jax.random.normal(kk, (obs_dim,))) for kk in keys]
+
+    plain = jax.jit(lambda o, kk: sample_chunk(policy, params, o, kk, num_steps))
+    decide = jax.jit(lambda o, kk: commit(params, o, kk, policy=policy, config=a3))
+
+    @jax.jit
+    def k_samples(o, kk):
+        ctx = policy.encode(params, o)
+        return sample_chunks(lambda x, t: policy.velocity(params, ctx, x, t), kk, k, horizon,
+                             action_dim, num_steps)
+
+    states = [jax.random.normal(kk, (k, horizon, action_dim - 1)) for kk in keys]
+    consensus = jax.jit(lambda s: cluster.mode_consensus(s, window=a3.window, threshold=a3.cluster_threshold,
+                                                         temperature=a3.temperature))
+    t_plain = median_time(plain, lambda i: (obs[i], keys[i]), repeats)
+    t_k = median_time(k_samples, lambda i: (obs[i], keys[i]), repeats)
+    t_commit = median_time(decide, lambda i: (obs[i], keys[i]), repeats)
+    t_cluster = median_time(consensus, lambda i: (states[i],), repeats)
+    return {
+        "preset": preset, "horizon": horizon, "num_samples": k, "num_steps": num_steps,
+        "verify_steps": verify_steps, "parameters": models.num_parameters(params),
+        "plain_ms": 1e3 * t_plain, "k_samples_ms": 1e3 * t_k, "commit_ms": 1e3 * t_commit,
+        "cluster_ms": 1e3 * t_cluster,
+        "verify_ms_estimate": 1e3 * max(0.0, t_commit - t_k - t_cluster),
+        "ratio": t_commit / t_plain,
+        "launch_bound_floor": (num_steps + verify_steps) / num_steps,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", default="benchmarks/results/commit_latency.json")
+    parser.add_argument("--preset", default=None, help="model preset (default: large on GPU, small on CPU)")
+    parser.add_argument("--horizons", default="5,10,20")
+    parser.add_argument("--samples", default="4,8,16")
+    parser.add_argument("--num-steps", type=int, default=10)
+    parser.add_argument("--verify-steps", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=30)
+    args = parser.parse_args()
+    device = jax.devices()[0]
+    preset = args.preset or ("small" if device.platform == "cpu" else "large")
+    rows = []
+    for h in map(int, args.horizons.split(",")):
+        for k in map(int, args.samples.split(",")):
+            row = measure(preset, h, k, args.num_steps, args.verify_steps, args.repeats)
+            rows.append(row)
+            print(f"H={h:>2} K={k:>2}: plain {row['plain_ms']:7.2f} ms  K-sample {row['k_samples_ms']:7.2f}  "
+                  f"cluster {row['cluster_ms']:6.2f}  commit {row['commit_ms']:7.2f}  ratio {row['ratio']:.2f}",
+                  flush=True)
+    meta = {"device": device.device_kind, "platform": device.platform, "jax": jax.__version__,
+            "host": platform.node(), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "preset": preset}
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
