@@ -104,7 +104,7 @@ def reset_key(key: Array, env_id: Array) -> Array:
 def make_rollout(env, strategy, num_envs: int, *, capacity: int | None = None,
                  observe: Callable[[Array], Any] | None = None, trace_envs: int = 0,
                  num_steps: int | None = None) -> Callable[..., Rollout]:
-    """Builds a pure `run(params, key, env_ids, strategy_state) -> Rollout` (jit it yourself).
+    """Builds a pure `run(params, key, env_ids, episode_ids, strategy_state) -> Rollout` (jit it).
 
     Args:
       env: an environment with `reset(key)`, `step(state, action)`, `episode_length`; states with
@@ -116,7 +116,8 @@ def make_rollout(env, strategy, num_envs: int, *, capacity: int | None = None,
       trace_envs: M, how many of the first environments to trace per step (0: none).
       num_steps: T, control steps; default `env.episode_length`.
 
-    `run` takes `env_ids (N,)` int32 (the global ids of these environments; they seed them) and a
+    `run` takes `env_ids (N,)` int32, the global ids of these environments (they seed the
+    decisions), `episode_ids (N,)` int32 (they seed the resets: equal ids, equal episodes) and a
     per-environment `strategy_state` (leaves `(N, …)`); see `rollout` for the usual call.
     """
     c = default_capacity(num_envs) if capacity is None else int(capacity)
@@ -130,9 +131,9 @@ def make_rollout(env, strategy, num_envs: int, *, capacity: int | None = None,
     rounds = math.ceil(num_envs / c)
     plan = jax.vmap(strategy.plan, in_axes=(None, 0, 0, 0))
 
-    def run(params, key: Array, env_ids: Array, strategy_state) -> Rollout:
+    def run(params, key: Array, env_ids: Array, episode_ids: Array, strategy_state) -> Rollout:
         reset_root, plan_root = jax.random.split(key)
-        env_state = jax.vmap(lambda i: env.reset(reset_key(reset_root, i)))(env_ids)
+        env_state = jax.vmap(lambda i: env.reset(reset_key(reset_root, i)))(episode_ids)
         zeros = jnp.zeros((num_envs,), jnp.int32)
         stats = EpisodeStats(jnp.zeros((num_envs,), bool), zeros, zeros, zeros, zeros,
                              jnp.zeros((num_envs, h), jnp.int32))
@@ -205,14 +206,18 @@ def initial_states(strategy, num_envs: int):
 
 
 def rollout(env, strategy, params, key: Array, num_envs: int, *, strategy_state=None,
-            capacity: int | None = None, observe=None, trace_envs: int = 0,
+            episode_ids=None, capacity: int | None = None, observe=None, trace_envs: int = 0,
             num_steps: int | None = None) -> Rollout:
     """Runs N episodes on the default device in one jitted call (environment ids 0 … N−1).
 
     `strategy_state` defaults to `initial_states(strategy, N)`; pass
     `strategies.grid_states(H, N)[0]` with `Fixed(policy, None)` to run the fixed-horizon grid.
+    `episode_ids` (default: the environment ids) seed the resets; give environments equal ids to
+    have them play the same episode (the grid does, so every l sees the same episodes).
     """
     run = compiled_rollout(env, strategy, num_envs, capacity, observe, trace_envs, num_steps)
     if strategy_state is None:
         strategy_state = initial_states(strategy, num_envs)
-    return run(params, key, jnp.arange(num_envs, dtype=jnp.int32), strategy_state)
+    env_ids = jnp.arange(num_envs, dtype=jnp.int32)
+    episode_ids = env_ids if episode_ids is None else jnp.asarray(episode_ids, jnp.int32)
+    return run(params, key, env_ids, episode_ids, strategy_state)

@@ -32,18 +32,18 @@ def _compiled(env, strategy, num_envs: int, mesh: Mesh, capacity, observe, trace
     local = make_rollout(env, strategy, num_envs // shards, capacity=capacity, observe=observe,
                          trace_envs=trace_envs, num_steps=num_steps)
 
-    def per_shard(params, key, env_ids, strategy_state):
-        out = local(params, key, env_ids, strategy_state)
+    def per_shard(params, key, env_ids, episode_ids, strategy_state):
+        out = local(params, key, env_ids, episode_ids, strategy_state)
         return out._replace(spent=out.spent[None], needed=out.needed[None])
 
     batch = P(AXIS)
-    sharded = jax.shard_map(per_shard, mesh=mesh, in_specs=(P(), P(), batch, batch),
+    sharded = jax.shard_map(per_shard, mesh=mesh, in_specs=(P(), P(), batch, batch, batch),
                             out_specs=batch, check_vma=False)
     return jax.jit(sharded)
 
 
 def sharded_rollout(env, strategy, params, key, num_envs: int, *, mesh: Mesh | None = None,
-                    strategy_state=None, capacity: int | None = None, observe=None,
+                    strategy_state=None, episode_ids=None, capacity: int | None = None, observe=None,
                     trace_envs: int = 0, num_steps: int | None = None) -> Rollout:
     """`rollout` with the N environments split evenly over `mesh` (default: all devices).
 
@@ -58,13 +58,16 @@ def sharded_rollout(env, strategy, params, key, num_envs: int, *, mesh: Mesh | N
     if strategy_state is None:
         strategy_state = initial_states(strategy, num_envs)
     spec = NamedSharding(mesh, P(AXIS))
-    env_ids = jax.make_array_from_callback((num_envs,), spec,
-                                           lambda index: np.arange(num_envs, dtype=np.int32)[index])
-    strategy_state = jax.tree_util.tree_map(
-        lambda x: jax.make_array_from_callback(x.shape, spec, lambda index: np.asarray(x)[index]),
-        strategy_state)
+
+    def distribute(x):
+        x = np.asarray(x)
+        return jax.make_array_from_callback(x.shape, spec, lambda index: x[index])
+
+    ids = np.arange(num_envs, dtype=np.int32)
+    episodes = ids if episode_ids is None else np.asarray(episode_ids, np.int32)
+    strategy_state = jax.tree_util.tree_map(distribute, strategy_state)
     run = _compiled(env, strategy, num_envs, mesh, capacity, observe, trace_envs, num_steps)
-    out = run(params, key, env_ids, strategy_state)
+    out = run(params, key, distribute(ids), distribute(episodes), strategy_state)
     return out._replace(spent=jnp.sum(out.spent), needed=jnp.sum(out.needed))
 
 

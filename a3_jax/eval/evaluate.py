@@ -1,0 +1,105 @@
+"""Evaluate commitment strategies on an environment: rollouts, summaries, traces, timings.
+
+`evaluate` is what `a3 eval`, `a3 demo` and the benchmarks call. Every strategy plays the same
+episodes (episode e is reset from the same key). The fixed-horizon grid runs as one rollout:
+environment i plays episode i // H with l = 1 + (i mod H), so the grid compiles once and every l
+sees the same `episodes` episodes as every other strategy.
+"""
+
+import time
+from typing import Any, Callable
+
+import jax
+import numpy as np
+
+from a3_jax import strategies as strategy_lib
+from a3_jax.eval import results
+from a3_jax.eval.latency import decision_latency
+from a3_jax.eval.rollout import rollout
+from a3_jax.eval.sharding import gather, sharded_rollout
+
+
+def _run(env, strategy, params, key, num_envs, state, episode_ids, *, sharded, **kwargs):
+    if sharded and jax.device_count() > 1 and num_envs % jax.device_count() == 0:
+        out = sharded_rollout(env, strategy, params, key, num_envs, strategy_state=state,
+                              episode_ids=episode_ids, **kwargs)
+    else:
+        out = rollout(env, strategy, params, key, num_envs, strategy_state=state,
+                      episode_ids=episode_ids, **kwargs)
+    return gather(out)
+
+
+def evaluate(env, policy, params, specs: list[str], *, episodes: int, key: jax.Array,
+             observe: Callable | None = None, num_steps: int = 10, capacity: int | None = None,
+             sharded: bool = True, trace_envs: int = 4, time_decisions: bool = True,
+             fields: dict | None = None, progress: Callable[[str], Any] = print) -> tuple[list[dict], dict, dict]:
+    """Evaluates each strategy spec (`a3`, `a3-released`, `fixed:L`, `fixed-grid`) on `episodes` episodes.
+
+    Args:
+      env: a suite environment (`reset`, `step`, `episode_length`).
+      policy, params: the `FlowPolicy` and its parameters.
+      specs: strategy names, see `a3_jax.strategies.parse`.
+      episodes: episodes per strategy (per horizon for the grid).
+      key: the evaluation key; every strategy sees the same episodes (same reset keys).
+      observe: environment observation -> policy observation.
+      num_steps: Euler steps per sampled chunk.
+      capacity: decisions per policy batch (default: see `rollout.default_capacity`).
+      sharded: split environments over all devices when there are several.
+      trace_envs: environments whose per-step horizons and phases are kept (adaptive strategies).
+      time_decisions: measure each strategy's per-decision latency at batch 1.
+      fields: extra columns for every row (e.g. task, perturbation).
+      progress: called with a line of text as each strategy finishes.
+
+    Returns:
+      `(rows, traces, timings)`: summary rows (see `results.summarize`), traces by strategy name,
+      and wall-clock seconds per strategy (compile included).
+    """
+    rows, traces, timings = [], {}, {}
+    fields = fields or {}
+    sample_obs = None
+    for spec in specs:
+        strategy = strategy_lib.parse(spec, policy, num_steps=num_steps)
+        grid = spec == "fixed-grid"
+        num_envs = episodes * policy.horizon if grid else episodes
+        state = strategy_lib.grid_states(policy.horizon, num_envs)[0] if grid else None
+        episode_ids = np.arange(num_envs) // policy.horizon if grid else None
+        start = time.perf_counter()
+        out = _run(env, strategy, params, key, num_envs, state, episode_ids, sharded=sharded,
+                   capacity=capacity, observe=observe, trace_envs=0 if grid else trace_envs)
+        timings[spec] = time.perf_counter() - start
+        latency = None
+        if time_decisions:
+            if sample_obs is None:
+                first = env.reset(jax.random.key(0)).obs
+                sample_obs = first if observe is None else observe(first)
+            latency = decision_latency(strategy, params, sample_obs, jax.random.key(1))
+        waste = {"spent": int(out.spent), "needed": int(out.needed),
+                 "waste": int(out.spent) / max(int(out.needed), 1)}
+        if grid:
+            horizons = np.asarray(strategy_lib.grid_states(policy.horizon, num_envs)[1])
+            for l, part in results.split_by(out.stats, horizons).items():
+                rows.append(results.with_latency(results.summarize(part, f"fixed:{l}", **fields), latency))
+        else:
+            rows.append({**results.with_latency(results.summarize(out.stats, strategy.name, **fields), latency),
+                         **waste})
+            if trace_envs:
+                traces[strategy.name] = {k: np.asarray(v) for k, v in out.trace._asdict().items()}
+        progress(f"{spec}: {num_envs} episodes in {timings[spec]:.1f} s (waste {waste['waste']:.2f})")
+    return rows, traces, timings
+
+
+def best_fixed(rows: list[dict]) -> dict | None:
+    """The fixed horizon with the highest success rate (ties: fewer forward calls)."""
+    fixed = [r for r in rows if r["strategy"].startswith("fixed:")]
+    return max(fixed, key=lambda r: (r["success_rate"], -r["forward_calls"]), default=None)
+
+
+def meta(**fields) -> dict:
+    """The run's provenance for a results file: versions, device, date, and `fields`."""
+    import a3_jax
+
+    device = jax.devices()[0]
+    return {"a3_jax": a3_jax.__version__, "jax": jax.__version__, "device": device.device_kind,
+            "platform": device.platform, "device_count": jax.device_count(),
+            "date": time.strftime("%Y-%m-%d %H:%M:%S"), **fields}
+
