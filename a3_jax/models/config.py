@@ -1,0 +1,110 @@
+"""`ModelConfig`: the shape of the reference action expert, its presets, and its JSON form.
+
+The config is a frozen dataclass of Python scalars, so it is hashable (the policy built from it is
+a static argument of jitted functions) and serialises to JSON exactly (checkpoints store it).
+"""
+
+import dataclasses
+from typing import Any
+
+DTYPES = ("float32", "bfloat16", "float16")
+"""Computation dtypes a config may name; parameters are always stored in float32."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelConfig:
+    """Architecture of `ActionExpert` (see `a3_jax.models.transformer`).
+
+    Attributes:
+      horizon: H, the number of action tokens (predicted chunk length).
+      action_dim: A, action dimensions (the last `gripper_dims` of them are gripper commands);
+        0 = "take it from the data" (filled in by `a3_jax.train.fit`).
+      obs_dim: dimensions of the state vector the model reads; shorter observations are padded with
+        zeros (per task, for multi-task models). 0 = "take it from the data".
+      num_tasks: size of the task-embedding table (1 for a single-task policy); 0 = from the data.
+      width: token width d.
+      depth: number of action-expert blocks (each has its own cross-attention into the prefix).
+      heads: attention heads; `width % heads == 0`.
+      mlp_ratio: hidden width of each block's MLP is `mlp_ratio · width`.
+      prefix_tokens: P, observation tokens made from the state; the prefix is P + 1 tokens long
+        (the task-embedding token is the last).
+      dtype: computation dtype, one of `DTYPES` (parameters stay float32, softmax runs in float32).
+    """
+
+    horizon: int = 10
+    action_dim: int = 0
+    obs_dim: int = 0
+    num_tasks: int = 0
+    width: int = 128
+    depth: int = 4
+    heads: int = 4
+    mlp_ratio: int = 4
+    prefix_tokens: int = 4
+    dtype: str = "float32"
+
+    @property
+    def head_dim(self) -> int:
+        return self.width // self.heads
+
+    @property
+    def prefix_length(self) -> int:
+        """Tokens in the observation prefix: P state tokens plus one task token."""
+        return self.prefix_tokens + 1
+
+    @property
+    def complete(self) -> bool:
+        """Whether the data-dependent sizes (action_dim, obs_dim, num_tasks) are all set."""
+        return self.action_dim > 0 and self.obs_dim > 0 and self.num_tasks > 0
+
+    def validate(self, require_complete: bool = True) -> "ModelConfig":
+        """Raises `ValueError` naming the offending field; returns `self` so calls can chain."""
+        for name in ("horizon", "width", "depth", "heads", "mlp_ratio", "prefix_tokens"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"ModelConfig.{name} must be a positive int, got {value!r}")
+        for name in ("action_dim", "obs_dim", "num_tasks"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 0:
+                raise ValueError(f"ModelConfig.{name} must be an int >= 0, got {value!r}")
+        if require_complete and not self.complete:
+            raise ValueError(
+                "ModelConfig needs action_dim, obs_dim and num_tasks > 0 (a3_jax.train.fit fills "
+                f"them from the data); got action_dim={self.action_dim}, obs_dim={self.obs_dim}, "
+                f"num_tasks={self.num_tasks}")
+        if self.width % self.heads:
+            raise ValueError(f"ModelConfig.width ({self.width}) must be divisible by heads "
+                             f"({self.heads})")
+        if self.dtype not in DTYPES:
+            raise ValueError(f"ModelConfig.dtype must be one of {DTYPES}, got {self.dtype!r}")
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "ModelConfig":
+        """Inverse of `to_dict`; unknown or missing keys are an error (no silent defaults)."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown, missing = set(data) - names, names - set(data)
+        if unknown or missing:
+            raise ValueError(f"ModelConfig fields do not match: unknown {sorted(unknown)}, "
+                             f"missing {sorted(missing)}")
+        return cls(**data).validate(require_complete=False)
+
+
+PRESETS: dict[str, ModelConfig] = {
+    # For tests and CI: compiles and trains in seconds.
+    "tiny": ModelConfig(width=32, depth=2, heads=2, mlp_ratio=2, prefix_tokens=2),
+    # The bundled policies: trains on a laptop CPU in minutes, about 1 M parameters.
+    "small": ModelConfig(width=128, depth=4, heads=4, mlp_ratio=2, prefix_tokens=4),
+    # A realistic action-expert size for the GPU (about 60 M parameters), bf16 compute.
+    "large": ModelConfig(width=768, depth=8, heads=12, mlp_ratio=4, prefix_tokens=8,
+                         dtype="bfloat16"),
+}
+
+
+def preset(name: str, **overrides: Any) -> ModelConfig:
+    """Returns the named preset (`tiny`, `small`, `large`) with `overrides` applied."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown model preset {name!r}; choose from {sorted(PRESETS)}")
+    return dataclasses.replace(PRESETS[name], **overrides).validate(require_complete=False)

@@ -1,0 +1,87 @@
+"""The action expert as a `FlowPolicy`: construction, parameter initialisation, observations.
+
+`make_policy(config)` wraps `ActionExpert` in the core's `FlaxPolicy` adapter (hashable, so it is a
+static jit argument). Its params are a `PolicyParams`:
+
+    PolicyParams(
+        variables={"params": <trainable weights>,
+                   "obs_stats": {"mean": (num_tasks, obs_dim), "std": (num_tasks, obs_dim)}},
+        normalization=Normalization(mean=(A,), std=(A,)))
+
+Observations are dicts `{"state": (d,) float32, "task": () int32}` with `d <= obs_dim` (padded with
+zeros inside the policy); the state is raw, the policy normalises it with its task's statistics.
+"""
+
+import functools
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from a3_jax.models.config import ModelConfig
+from a3_jax.models.transformer import OBS_STATS, ActionExpert
+from a3_jax.policy import FlaxPolicy, Normalization, PolicyParams
+
+Array = jax.Array
+
+
+def make_policy(config: ModelConfig) -> FlaxPolicy:
+    """The `FlowPolicy` for `config` (complete: action_dim, obs_dim, num_tasks set)."""
+    config.validate()
+    return FlaxPolicy(ActionExpert(config), horizon=config.horizon, action_dim=config.action_dim,
+                      attention_method="attention")
+
+
+def make_obs(state: Any, task: Any = 0) -> dict:
+    """The observation dict the policy reads: `{"state": (d,) float32, "task": () int32}`."""
+    return {"state": jnp.asarray(state, jnp.float32), "task": jnp.asarray(task, jnp.int32)}
+
+
+def init_params(config: ModelConfig, key: Array, normalization: Normalization | None = None,
+                obs_mean: Any = None, obs_std: Any = None) -> PolicyParams:
+    """Fresh parameters for `config`, with the given normalisation statistics.
+
+    Args:
+      config: a complete `ModelConfig`.
+      key: PRNG key for the weights.
+      normalization: action statistics, `(A,)` each; identity if None.
+      obs_mean, obs_std: `(num_tasks, obs_dim)` observation statistics; zeros / ones if None.
+
+    Returns:
+      `PolicyParams` (float32 weights).
+    """
+    config.validate()
+    variables = _init_variables(config, key)
+    params = PolicyParams(dict(variables), normalization or Normalization.identity(config.action_dim))
+    shape = (config.num_tasks, config.obs_dim)
+    return with_obs_stats(params,
+                          np.zeros(shape, np.float32) if obs_mean is None else obs_mean,
+                          np.ones(shape, np.float32) if obs_std is None else obs_std)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _init_variables(config: ModelConfig, key: Array) -> dict:
+    obs = make_obs(jnp.zeros((config.obs_dim,)), 0)
+    x_t = jnp.zeros((config.horizon, config.action_dim), jnp.float32)
+    return ActionExpert(config).init(key, obs, x_t, jnp.float32(0.5))
+
+
+def with_obs_stats(params: PolicyParams, obs_mean: Any, obs_std: Any) -> PolicyParams:
+    """`params` with its observation statistics replaced (shapes must match)."""
+    stats = params.variables[OBS_STATS]
+    mean, std = jnp.asarray(obs_mean, jnp.float32), jnp.asarray(obs_std, jnp.float32)
+    if mean.shape != stats["mean"].shape or std.shape != stats["std"].shape:
+        raise ValueError(f"obs stats must be {stats['mean'].shape}, got {mean.shape}, {std.shape}")
+    variables = {**params.variables, OBS_STATS: {"mean": mean, "std": std}}
+    return PolicyParams(variables, params.normalization)
+
+
+def with_weights(params: PolicyParams, weights: Any) -> PolicyParams:
+    """`params` with its trainable weights (`variables["params"]`) replaced."""
+    return PolicyParams({**params.variables, "params": weights}, params.normalization)
+
+
+def num_parameters(params: PolicyParams) -> int:
+    """Number of trainable scalars."""
+    return sum(int(np.prod(x.shape)) for x in jax.tree.leaves(params.variables["params"]))

@@ -1,0 +1,95 @@
+"""Reading and writing pytrees of arrays without executing code from the file.
+
+Arrays go through orbax (tensorstore/OCDBT: raw array bytes plus JSON metadata); everything else
+(configs, statistics' provenance, dataset identity) is JSON. Nothing is pickled, so loading a
+checkpoint from an untrusted source can fail but cannot run code. Each array's SHA-256 is stored in
+the JSON next to it and checked after restoring, so a corrupted file is reported, never silently
+used.
+"""
+
+import hashlib
+import json
+import os
+import pathlib
+from typing import Any
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+
+PathLike = str | os.PathLike
+
+
+class CheckpointError(Exception):
+    """A checkpoint is missing, unreadable (truncated or corrupted), or does not fit the request."""
+
+
+def tree_checksums(tree: Any) -> dict[str, str]:
+    """SHA-256 of every array leaf (dtype, shape and bytes), keyed by its pytree path."""
+    sums = {}
+    for path, leaf in jax.tree_util.tree_flatten_with_path(tree)[0]:
+        array = np.ascontiguousarray(np.asarray(leaf))
+        digest = hashlib.sha256(f"{array.dtype.str}{array.shape}".encode())
+        digest.update(array.tobytes())
+        sums[jax.tree_util.keystr(path)] = digest.hexdigest()
+    return sums
+
+
+def verify_checksums(tree: Any, expected: dict[str, str], where: PathLike) -> None:
+    """Raises `CheckpointError` unless `tree`'s leaves have exactly the `expected` checksums."""
+    actual = tree_checksums(tree)
+    if set(actual) != set(expected):
+        raise CheckpointError(f"{where}: stored arrays {sorted(set(expected) ^ set(actual))} do not "
+                              "match the checksum list; the checkpoint is incomplete or foreign")
+    bad = [name for name in actual if actual[name] != expected[name]]
+    if bad:
+        raise CheckpointError(f"{where}: checksum mismatch for {bad[:5]}"
+                              f"{' and more' if len(bad) > 5 else ''}; the file is corrupted")
+
+
+def abstract_tree(tree: Any) -> Any:
+    """`jax.ShapeDtypeStruct`s for every leaf of `tree` (arrays or `jax.eval_shape` output)."""
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(np.shape(x), x.dtype), tree)
+
+
+def save_tree(path: PathLike, tree: Any) -> None:
+    """Writes a pytree of arrays to the new directory `path` (orbax, synchronous)."""
+    ocp.Checkpointer(ocp.StandardCheckpointHandler()).save(
+        pathlib.Path(path).absolute(), args=ocp.args.StandardSave(tree))
+
+
+def restore_tree(path: PathLike, abstract: Any) -> Any:
+    """Reads a pytree written by `save_tree` into the structure, shapes and dtypes of `abstract`.
+
+    Raises:
+      CheckpointError: missing directory, or unreadable or shape-mismatched contents.
+    """
+    path = pathlib.Path(path).absolute()
+    if not path.is_dir():
+        raise CheckpointError(f"no arrays at {path}: the directory does not exist")
+    try:
+        return ocp.Checkpointer(ocp.StandardCheckpointHandler()).restore(
+            path, args=ocp.args.StandardRestore(abstract))
+    except Exception as error:  # orbax and tensorstore raise many types; name the file instead.
+        raise CheckpointError(f"cannot read the arrays at {path} (truncated, corrupted, or written "
+                              f"for another model): {type(error).__name__}: {error}") from error
+
+
+def write_json(path: PathLike, data: Any) -> None:
+    """Writes JSON atomically (a temporary file renamed into place)."""
+    path = pathlib.Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+
+
+def read_json(path: PathLike, what: str) -> Any:
+    """Reads JSON, raising `CheckpointError` that names `what` when missing or malformed."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{what} not found: {path}")
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise CheckpointError(f"{what} at {path} is not valid JSON (truncated or corrupted): "
+                              f"{error}") from error

@@ -1,0 +1,161 @@
+"""Train a policy end to end: get demonstrations (load or collect), `fit`, export a policy directory.
+
+This is what `a3 train` and `benchmarks/train_bundled.py` run; everything it does is a call to the
+library (`a3_jax.data`, `a3_jax.envs`, `fit`, `a3_jax.models.save_policy`), plus a training record
+(`training.json`: steps, data, seed, machine, wall time, final losses) written next to the policy.
+"""
+
+import os
+import pathlib
+import platform
+import sys
+import time
+from typing import Any, Sequence
+
+import jax
+
+from a3_jax.models.bundle import TRAINING_JSON, save_policy
+from a3_jax.models.config import preset
+from a3_jax.models.serialization import write_json
+from a3_jax.train.config import TrainConfig
+from a3_jax.train.demos import Demos, as_demos, identity, write_demos
+from a3_jax.train.fit import fit
+
+PRESET_TRAINING = {
+    # steps, batch size, peak learning rate, EMA decay per model preset (the EMA's window,
+    # about 1 / (1 − decay) steps, is kept well below the run length).
+    "tiny": dict(steps=2000, batch_size=64, learning_rate=3e-3, ema_decay=0.99),
+    "small": dict(steps=20000, batch_size=256, learning_rate=3e-4, ema_decay=0.999),
+    "large": dict(steps=50000, batch_size=512, learning_rate=1e-4, ema_decay=0.9999),
+}
+
+
+def make_config(model_preset: str = "small", *, steps: int | None = None,
+                batch_size: int | None = None, horizon: int | None = None,
+                learning_rate: float | None = None, **overrides: Any) -> TrainConfig:
+    """The `TrainConfig` for a model preset, with the preset's training defaults.
+
+    `steps_per_call`, `eval_every` and `checkpoint_every` are derived from `steps` (and can be
+    overridden) so that they divide each other.
+    """
+    if model_preset not in PRESET_TRAINING:
+        raise ValueError(f"unknown preset {model_preset!r}; choose from {sorted(PRESET_TRAINING)}")
+    defaults = PRESET_TRAINING[model_preset]
+    steps = steps or defaults["steps"]
+    model = preset(model_preset, **({"horizon": horizon} if horizon else {}))
+    steps_per_call = overrides.pop("steps_per_call", max(1, min(100, steps // 4)))
+    periods = {name: overrides.pop(name, max(steps_per_call, (steps // count) // steps_per_call
+                                             * steps_per_call))
+               for name, count in (("eval_every", 10), ("checkpoint_every", 5))}
+    overrides.setdefault("ema_decay", defaults["ema_decay"])
+    return TrainConfig(model=model, steps=steps, batch_size=batch_size or defaults["batch_size"],
+                       learning_rate=learning_rate or defaults["learning_rate"],
+                       warmup_steps=min(500, steps // 10), steps_per_call=steps_per_call,
+                       **periods, **overrides).validate()
+
+
+def _expert(envs: Any, env: Any, task: str) -> Any:
+    """The scripted expert of a suite task (the suite names it `make_expert`, `expert` or env.expert)."""
+    for factory in (getattr(envs, "make_expert", None), getattr(envs, "expert", None)):
+        if callable(factory):
+            return factory(task)
+    if getattr(env, "expert", None) is not None:
+        return env.expert
+    raise RuntimeError(f"a3_jax.envs offers no scripted expert for {task!r}; pass --data")
+
+
+def collect_demos(task: str, num_episodes: int, seed: int, out: Any = None) -> Demos:
+    """Demonstrations of `task` by the suite's scripted expert (`a3_jax.data.collect`).
+
+    Args:
+      task: a task name of `a3_jax.envs`.
+      num_episodes: episodes to roll out.
+      seed: seed of the rollouts' key.
+      out: directory to save the dataset in (`a3_jax.dataset/1` format), or None.
+    """
+    try:
+        from a3_jax import data, envs
+    except ImportError as error:
+        raise RuntimeError("collecting demonstrations needs a3_jax.envs and a3_jax.data, which this "
+                           "installation lacks; pass dataset directories with --data") from error
+    env = envs.make(task)
+    dataset = data.collect(env, _expert(envs, env, task), num_episodes, jax.random.key(seed),
+                           out=out)
+    demos = as_demos(dataset)
+    if out is not None and not (pathlib.Path(out) / "episodes.npz").exists():
+        write_demos(out, demos)
+    return demos
+
+
+def machine() -> dict[str, Any]:
+    """What the run ran on: host, processor, JAX backend and device kind, versions."""
+    device = jax.devices()[0]
+    return {"host_platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+            "cpu_count": os.cpu_count(), "jax_backend": jax.default_backend(),
+            "device_kind": device.device_kind, "device_count": jax.device_count(),
+            "jax_version": jax.__version__, "python": sys.version.split()[0]}
+
+
+def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = None,
+                 data_dirs: Sequence[Any] | None = None, model_preset: str = "small",
+                 seed: int = 0, num_episodes: int = 200, batch_size: int | None = None,
+                 horizon: int | None = None, progress: bool = True, resume: bool = True,
+                 policy_dir: Any = None, config: TrainConfig | None = None
+                 ) -> tuple[pathlib.Path, dict[str, Any]]:
+    """Trains one policy on one task or several, and exports it.
+
+    Layout under `out`: `data/<task>/` (collected datasets), `checkpoints/` (training state, resumed
+    if present), `policy/` (the exported policy with `training.json`) unless `policy_dir` is given.
+
+    Args:
+      tasks: task names; None takes them from the datasets in `data_dirs`.
+      out: the run directory.
+      steps, batch_size, horizon: override the preset's training defaults.
+      data_dirs: one dataset directory per task; None collects `num_episodes` with the expert.
+      model_preset: `tiny`, `small` or `large`.
+      seed: seed of both the data collection and the training key.
+      config: a complete `TrainConfig` to use instead of the preset's (then steps etc. are ignored).
+
+    Returns:
+      `(policy directory, metrics of fit)`.
+    """
+    out = pathlib.Path(out)
+    if data_dirs:
+        datasets = [as_demos(d) for d in data_dirs]
+        if tasks and len(tasks) != len(datasets):
+            raise ValueError(f"{len(tasks)} tasks but {len(datasets)} dataset directories")
+        sources = [str(pathlib.Path(d).absolute()) for d in data_dirs]
+    else:
+        if not tasks:
+            raise ValueError("name the task(s) to train on, or pass dataset directories")
+        datasets = [collect_demos(task, num_episodes, seed + i, out / "data" / task)
+                    for i, task in enumerate(tasks)]
+        sources = [f"collected by the scripted expert, {num_episodes} episodes, seed {seed + i}"
+                   for i in range(len(tasks))]
+    if tasks:  # the names the policy's tasks are known by follow the command line
+        datasets = [d._replace(meta={**d.meta, "task": t}) for d, t in zip(datasets, tasks)]
+    config = config or make_config(model_preset, steps=steps, batch_size=batch_size, horizon=horizon)
+    tic = time.perf_counter()
+    params, metrics = fit(config, datasets, jax.random.key(seed), checkpoint_dir=out / "checkpoints",
+                          resume=resume, progress=progress)
+    wall = time.perf_counter() - tic
+    meta0 = datasets[0].meta
+    directory = save_policy(policy_dir or out / "policy", metrics["model"], params, overwrite=True,
+                            tasks=metrics["tasks"], datasets=metrics["datasets"],
+                            gripper_dims=int(meta0.get("gripper_dims", 1)),
+                            action_scale=meta0.get("action_scale"),
+                            control_dt=meta0.get("control_dt"))
+    record = {
+        "tasks": metrics["tasks"], "steps": metrics["step"], "seed": seed,
+        "data": [{**ident, "source": src} for ident, src in zip(metrics["datasets"], sources)],
+        "num_train_samples": metrics["num_train_samples"],
+        "num_val_samples": metrics["num_val_samples"],
+        "final_train_loss": metrics["final_train_loss"], "final_val_loss": metrics["final_val_loss"],
+        "history": metrics["history"], "wall_time_s": wall,
+        "samples_per_second": metrics["samples_per_second"],
+        "num_parameters": metrics["num_parameters"],
+        "train_config": metrics["config"].to_dict(),
+        "machine": machine(),
+    }
+    write_json(directory / TRAINING_JSON, record)
+    return directory, metrics

@@ -1,0 +1,250 @@
+"""The reference action expert: protocol, shapes, conditioning, attention, encode-once, bundles."""
+
+import dataclasses
+import pathlib
+import shutil
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from a3_jax import flow, models
+from a3_jax.models.serialization import CheckpointError
+from a3_jax.policy import FlowPolicy, Normalization
+
+H, A, OBS, TASKS = 4, 3, 3, 2
+CONFIG = models.preset("tiny", horizon=H, action_dim=A, obs_dim=OBS, num_tasks=TASKS)
+
+
+@pytest.fixture(scope="module")
+def policy():
+    return models.make_policy(CONFIG)
+
+
+@pytest.fixture(scope="module")
+def params():
+    """Initial weights with every leaf perturbed, so that no zero-initialised gate hides a path."""
+    fresh = models.init_params(CONFIG, jax.random.key(0))
+    leaves, tree = jax.tree.flatten(fresh.variables["params"])
+    sizes = [x.size for x in leaves]
+    noise = np.split(np.asarray(jax.random.normal(jax.random.key(1), (sum(sizes),))),
+                     np.cumsum(sizes)[:-1])
+    noisy = [x + 0.3 * n.reshape(x.shape) for x, n in zip(leaves, noise)]
+    return models.with_weights(fresh, jax.tree.unflatten(tree, noisy))
+
+
+def obs(state=(0.1, -0.2, 0.3), task=0):
+    return models.make_obs(np.asarray(state, np.float32), task)
+
+
+def x_t(seed=0):
+    return jax.random.normal(jax.random.key(seed), (H, A))
+
+
+def test_presets_validate_roundtrip_and_hash():
+    for name in models.PRESETS:
+        config = models.preset(name, action_dim=4, obs_dim=20, num_tasks=3).validate()
+        assert models.ModelConfig.from_dict(config.to_dict()) == config
+        assert hash(config) == hash(dataclasses.replace(config))
+    assert models.preset("small").width >= 128 and models.preset("large").width >= 512
+
+
+@pytest.mark.parametrize("change, match", [
+    (dict(width=30, heads=4), "divisible"), (dict(dtype="float64"), "dtype"),
+    (dict(depth=0), "depth"), (dict(action_dim=0), "action_dim")])
+def test_config_errors(change, match):
+    with pytest.raises(ValueError, match=match):
+        dataclasses.replace(CONFIG, **change).validate()
+
+
+def test_from_dict_rejects_unknown_fields():
+    with pytest.raises(ValueError, match="unknown"):
+        models.ModelConfig.from_dict({**CONFIG.to_dict(), "colour": "red"})
+
+
+def test_policy_is_a_hashable_flow_policy(policy):
+    assert isinstance(policy, FlowPolicy)
+    assert (policy.horizon, policy.action_dim) == (H, A)
+    assert hash(policy) == hash(models.make_policy(CONFIG)) and policy == models.make_policy(CONFIG)
+    assert hasattr(policy, "attention") and hasattr(policy, "normalization")
+
+
+def test_params_structure():
+    fresh = models.init_params(CONFIG, jax.random.key(0), Normalization(jnp.ones(A), 2 * jnp.ones(A)),
+                               np.ones((TASKS, OBS)), 3 * np.ones((TASKS, OBS)))
+    assert set(fresh.variables) == {"params", "obs_stats"}
+    chex.assert_shape([fresh.variables["obs_stats"]["mean"], fresh.variables["obs_stats"]["std"]],
+                      (TASKS, OBS))
+    np.testing.assert_array_equal(fresh.normalization.std, 2 * np.ones(A))
+    np.testing.assert_array_equal(fresh.variables["obs_stats"]["std"], 3 * np.ones((TASKS, OBS)))
+
+
+def test_shapes_and_dtypes(policy, params):
+    ctx = policy.encode(params, obs())
+    shape = (CONFIG.depth, CONFIG.prefix_length, CONFIG.heads, CONFIG.head_dim)
+    chex.assert_shape([ctx.keys, ctx.values], shape)
+    v = policy.velocity(params, ctx, x_t(), jnp.float32(0.4))
+    chex.assert_shape(v, (H, A))
+    assert v.dtype == jnp.float32 and bool(jnp.all(jnp.isfinite(v)))
+
+
+def test_attention_rows_are_distributions(policy, params):
+    ctx = policy.encode(params, obs())
+    weights = policy.attention(params, ctx, x_t(), jnp.float32(0.7))
+    chex.assert_shape(weights, (CONFIG.heads, H, H))
+    assert bool(jnp.all(weights >= 0))
+    np.testing.assert_allclose(weights.sum(-1), 1.0, atol=1e-5)
+    assert float(jnp.std(weights)) > 1e-4  # not uniform: the map carries information
+
+
+def test_velocity_depends_on_every_input(policy, params):
+    def v(o=None, x=None, t=0.5):
+        return policy.velocity(params, policy.encode(params, o or obs()),
+                               x_t() if x is None else x, jnp.float32(t))
+    base = v()
+    moved_first = x_t().at[0].add(1.0)
+    assert float(jnp.abs(v(x=moved_first)[-1] - base[-1]).max()) > 1e-4  # positions attend
+    assert float(jnp.abs(v(o=obs(state=(1.0, 1.0, 1.0))) - base).max()) > 1e-4
+    assert float(jnp.abs(v(o=obs(task=1)) - base).max()) > 1e-4
+    assert float(jnp.abs(v(t=0.9) - base).max()) > 1e-4
+
+
+def test_obs_normalised_inside_with_per_task_stats(policy, params):
+    mean = np.asarray([[0.5, -1.0, 2.0], [0.0, 3.0, 1.0]], np.float32)
+    std = np.asarray([[2.0, 0.5, 1.0], [1.0, 4.0, 0.25]], np.float32)
+    raw = np.asarray([1.0, 0.0, -1.0], np.float32)
+    stats = models.with_obs_stats(params, mean, std)
+    plain = models.with_obs_stats(params, np.zeros((TASKS, OBS)), np.ones((TASKS, OBS)))
+    for task in range(TASKS):
+        a = policy.encode(stats, obs(raw, task))
+        b = policy.encode(plain, obs((raw - mean[task]) / std[task], task))
+        np.testing.assert_allclose(a.keys, b.keys, rtol=1e-5, atol=1e-6)
+
+
+def test_short_obs_is_zero_padded(policy, params):
+    short = policy.encode(params, obs((0.1, -0.2), 1))
+    padded = policy.encode(params, obs((0.1, -0.2, 0.0), 1))
+    np.testing.assert_array_equal(short.keys, padded.keys)
+
+
+def test_obs_errors(policy, params):
+    with pytest.raises(ValueError, match="obs_dim"):
+        policy.encode(params, obs((0.0,) * (OBS + 1)))
+    with pytest.raises(ValueError, match="needs 'task'"):
+        policy.encode(params, {"state": jnp.zeros(OBS)})
+    with pytest.raises(ValueError, match="vmap"):
+        policy.encode(params, models.make_obs(jnp.zeros((2, OBS)), 0))
+    with pytest.raises(ValueError, match="x_t"):
+        policy.velocity(params, policy.encode(params, obs()), jnp.zeros((H + 1, A)), 0.5)
+
+
+def test_encode_runs_once_per_decision(policy, params):
+    """One decision = one encode and many velocity calls (K chunks × N steps) in one jit."""
+    traced = {"encode": 0, "velocity": 0}
+    ran = {"encode": 0}
+
+    def count_run():
+        ran["encode"] += 1
+
+    def encode(params, o):
+        traced["encode"] += 1
+        jax.debug.callback(count_run)
+        return policy.encode(params, o)
+
+    def velocity(params, ctx, x, t):
+        traced["velocity"] += 1
+        return policy.velocity(params, ctx, x, t)
+
+    @jax.jit
+    def decide(params, o, key):
+        ctx = encode(params, o)
+        noise = jax.random.normal(key, (8, H, A))
+        return jax.vmap(lambda n: flow.sample(lambda x, t: velocity(params, ctx, x, t), n, 5))(noise)
+
+    for i in range(3):
+        chunks = decide(params, obs(task=i % 2), jax.random.key(i))
+        jax.block_until_ready(chunks)
+    assert chunks.shape == (8, H, A)
+    assert traced["encode"] == 1 and ran["encode"] == 3
+    assert traced["velocity"] >= 1
+
+
+class TestVariants(chex.TestCase):
+    @chex.variants(with_jit=True, without_jit=True)
+    def test_velocity_same_with_and_without_jit(self):
+        policy = models.make_policy(CONFIG)
+        params = models.init_params(CONFIG, jax.random.key(3))
+        fn = self.variant(lambda p, o, x, t: policy.velocity(p, policy.encode(p, o), x, t))
+        reference = policy.velocity(params, policy.encode(params, obs()), x_t(), jnp.float32(0.3))
+        np.testing.assert_allclose(fn(params, obs(), x_t(), jnp.float32(0.3)), reference,
+                                   rtol=1e-5, atol=1e-6)
+
+
+def test_time_embedding():
+    emb = models.time_embedding(jnp.float32(0.0), 8)
+    np.testing.assert_allclose(emb, [0, 0, 0, 0, 1, 1, 1, 1], atol=1e-7)
+    assert models.time_embedding(jnp.float32(0.5), 16).shape == (16,)
+
+
+def test_bfloat16_compute_gives_float32_velocity(policy, params):
+    """bf16 changes only the computation: same float32 weights, close float32 output."""
+    low = models.make_policy(dataclasses.replace(CONFIG, dtype="bfloat16"))
+    v = low.velocity(params, low.encode(params, obs()), x_t(), jnp.float32(0.5))
+    reference = policy.velocity(params, policy.encode(params, obs()), x_t(), jnp.float32(0.5))
+    assert v.dtype == jnp.float32 and bool(jnp.all(jnp.isfinite(v)))
+    scale = float(jnp.abs(reference).max())
+    np.testing.assert_allclose(v, reference, atol=0.1 * scale)
+
+
+def test_save_and_load_policy_bit_identical(tmp_path, policy, params):
+    directory = models.save_policy(tmp_path / "p", CONFIG, params, tasks=["a", "b"])
+    loaded_policy, loaded = models.load_policy(directory)
+    assert loaded_policy == policy
+    assert jax.tree.structure(loaded) == jax.tree.structure(params)
+    for a, b in zip(jax.tree.leaves(loaded), jax.tree.leaves(params)):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+    assert models.info(str(directory))["tasks"] == ["a", "b"]
+    with pytest.raises(FileExistsError):
+        models.save_policy(directory, CONFIG, params)
+
+
+def test_load_policy_errors(tmp_path, params):
+    directory = models.save_policy(tmp_path / "p", CONFIG, params)
+    with pytest.raises(CheckpointError, match="no policy named"):
+        models.load("no-such-policy")
+    with pytest.raises(CheckpointError, match="not found"):
+        models.load_policy(tmp_path / "empty")
+    broken = tmp_path / "broken"
+    shutil.copytree(directory, broken)
+    data_files = sorted(p for p in (broken / "arrays").rglob("*") if p.is_file() and p.parent.name == "d")
+    biggest = max(data_files, key=lambda p: p.stat().st_size)
+    raw = bytearray(biggest.read_bytes())
+    raw[len(raw) // 2: len(raw) // 2 + 16] = bytes(16)  # zero 16 bytes in the middle
+    biggest.write_bytes(bytes(raw))
+    with pytest.raises(CheckpointError):
+        models.load_policy(broken)
+    (broken / "policy.json").write_text('{"format": "a3_jax.policy/1", "mod')
+    with pytest.raises(CheckpointError, match="not valid JSON"):
+        models.load_policy(broken)
+    other = tmp_path / "other"
+    shutil.copytree(directory, other)
+    meta = (other / "policy.json").read_text().replace('"width": 32', '"width": 64')
+    (other / "policy.json").write_text(meta)
+    with pytest.raises(CheckpointError, match="cannot read the arrays"):
+        models.load_policy(other)
+
+
+@pytest.mark.parametrize("name", models.available())
+def test_bundled_policies_load_and_run(name):
+    policy, params = models.load(name)
+    meta = models.info(name)
+    assert meta["tasks"] and "training" in meta
+    state = np.zeros((policy.module.config.obs_dim,), np.float32)
+    v = policy.velocity(params, policy.encode(params, models.make_obs(state, 0)),
+                        jnp.zeros((policy.horizon, policy.action_dim)), jnp.float32(0.5))
+    assert bool(jnp.all(jnp.isfinite(v)))
+    size = sum(p.stat().st_size for p in pathlib.Path(models.bundle.bundled_root(), name).rglob("*")
+               if p.is_file())
+    assert size < 8 * 2**20
