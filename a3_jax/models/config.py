@@ -95,9 +95,9 @@ class ModelConfig:
 PRESETS: dict[str, ModelConfig] = {
     # For tests and CI: compiles and trains in seconds.
     "tiny": ModelConfig(width=32, depth=2, heads=2, mlp_ratio=2, prefix_tokens=2),
-    # The bundled policies: trains on a laptop CPU in minutes, about 1 M parameters.
+    # The bundled policies: about 0.9 M parameters, ~900 training samples/s on a 2-core CPU.
     "small": ModelConfig(width=128, depth=4, heads=4, mlp_ratio=2, prefix_tokens=4),
-    # A realistic action-expert size for the GPU (about 60 M parameters), bf16 compute.
+    # A realistic action-expert size for the GPU (about 77 M parameters), bf16 compute.
     "large": ModelConfig(width=768, depth=8, heads=12, mlp_ratio=4, prefix_tokens=8,
                          dtype="bfloat16"),
 }

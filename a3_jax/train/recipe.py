@@ -23,9 +23,10 @@ from a3_jax.train.fit import fit
 
 PRESET_TRAINING = {
     # steps, batch size, peak learning rate, EMA decay per model preset (the EMA's window,
-    # about 1 / (1 − decay) steps, is kept well below the run length).
+    # about 1 / (1 − decay) steps, is kept well below the run length). `small` is sized for a CPU:
+    # 5000 × 128 samples is about 12 minutes at the ~900 samples/s of a busy 2-core machine.
     "tiny": dict(steps=2000, batch_size=64, learning_rate=3e-3, ema_decay=0.99),
-    "small": dict(steps=20000, batch_size=256, learning_rate=3e-4, ema_decay=0.999),
+    "small": dict(steps=5000, batch_size=128, learning_rate=5e-4, ema_decay=0.999),
     "large": dict(steps=50000, batch_size=512, learning_rate=1e-4, ema_decay=0.9999),
 }
 
