@@ -248,3 +248,12 @@ def test_bundled_policies_load_and_run(name):
     size = sum(p.stat().st_size for p in pathlib.Path(models.bundle.bundled_root(), name).rglob("*")
                if p.is_file())
     assert size < 8 * 2**20
+
+
+def test_load_by_name_from_the_bundle_root(tmp_path, monkeypatch, params):
+    monkeypatch.setattr(models.bundle, "bundled_root", lambda: tmp_path)
+    models.save_policy(tmp_path / "push", CONFIG, params, tasks=["push"])
+    assert models.available() == ["push"]
+    policy, loaded = models.load("push")
+    assert policy == models.make_policy(CONFIG)
+    assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(loaded), jax.tree.leaves(params)))

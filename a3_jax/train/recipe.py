@@ -101,8 +101,8 @@ def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = N
                  data_dirs: Sequence[Any] | None = None, model_preset: str = "small",
                  seed: int = 0, num_episodes: int = 200, batch_size: int | None = None,
                  horizon: int | None = None, progress: bool = True, resume: bool = True,
-                 policy_dir: Any = None, config: TrainConfig | None = None
-                 ) -> tuple[pathlib.Path, dict[str, Any]]:
+                 policy_dir: Any = None, config: TrainConfig | None = None,
+                 record: dict[str, Any] | None = None) -> tuple[pathlib.Path, dict[str, Any]]:
     """Trains one policy on one task or several, and exports it.
 
     Layout under `out`: `data/<task>/` (collected datasets), `checkpoints/` (training state, resumed
@@ -116,6 +116,8 @@ def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = N
       model_preset: `tiny`, `small` or `large`.
       seed: seed of both the data collection and the training key.
       config: a complete `TrainConfig` to use instead of the preset's (then steps etc. are ignored).
+      policy_dir: where to export the policy (default `out/policy`); replaced if it exists.
+      record: extra entries for training.json (e.g. the command that ran).
 
     Returns:
       `(policy directory, metrics of fit)`.
@@ -129,7 +131,9 @@ def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = N
     else:
         if not tasks:
             raise ValueError("name the task(s) to train on, or pass dataset directories")
-        datasets = [collect_demos(task, num_episodes, seed + i, out / "data" / task)
+        # A dataset collected by an earlier (interrupted) run of the same `out` is reused.
+        datasets = [as_demos(out / "data" / task) if (out / "data" / task / "meta.json").is_file()
+                    else collect_demos(task, num_episodes, seed + i, out / "data" / task)
                     for i, task in enumerate(tasks)]
         sources = [f"collected by the scripted expert, {num_episodes} episodes, seed {seed + i}"
                    for i in range(len(tasks))]
@@ -147,6 +151,7 @@ def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = N
                             action_scale=meta0.get("action_scale"),
                             control_dt=meta0.get("control_dt"))
     record = {
+        **(record or {}),
         "tasks": metrics["tasks"], "steps": metrics["step"], "seed": seed,
         "data": [{**ident, "source": src} for ident, src in zip(metrics["datasets"], sources)],
         "num_train_samples": metrics["num_train_samples"],
@@ -160,3 +165,20 @@ def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = N
     }
     write_json(directory / TRAINING_JSON, record)
     return directory, metrics
+
+
+def suite_tasks() -> list[str]:
+    """The task names of the MJX suite (`a3_jax.envs`), for training every bundled policy."""
+    try:
+        from a3_jax import envs
+    except ImportError as error:
+        raise RuntimeError("a3_jax.envs is not installed; name the tasks explicitly") from error
+    for name in ("names", "tasks", "list_tasks"):
+        fn = getattr(envs, name, None)
+        if callable(fn):
+            return list(fn())
+    for name in ("TASKS", "REGISTRY", "registry"):
+        table = getattr(envs, name, None)
+        if table:
+            return list(table)
+    raise RuntimeError("a3_jax.envs does not list its tasks; name them explicitly")

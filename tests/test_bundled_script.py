@@ -1,0 +1,33 @@
+"""`benchmarks/train_bundled.py` end to end on synthetic datasets (slow: two short trainings)."""
+
+import importlib.util
+import pathlib
+
+import jax
+import pytest
+
+from a3_jax import models, train
+from a3_jax.train import synthetic
+
+SCRIPT = pathlib.Path(__file__).parents[1] / "benchmarks" / "train_bundled.py"
+
+
+@pytest.mark.slow
+def test_train_bundled_script(tmp_path, monkeypatch):
+    for i, task in enumerate(("push", "lift")):
+        train.write_demos(tmp_path / "data" / task,
+                          synthetic.linear_demos(jax.random.key(i), 12, 20, task=task))
+    spec = importlib.util.spec_from_file_location("train_bundled", SCRIPT)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    code = script.main(["--tasks", "push,lift", "--preset", "tiny", "--steps", "40",
+                        "--data-root", str(tmp_path / "data"), "--work", str(tmp_path / "work"),
+                        "--bundle-root", str(tmp_path / "bundle"), "--no-progress"])
+    assert code == 0
+    monkeypatch.setattr(models.bundle, "bundled_root", lambda: tmp_path / "bundle")
+    assert models.available() == ["lift", "multi", "push"]
+    policy, params = models.load("multi")
+    assert policy.module.config.num_tasks == 2
+    record = models.info("multi")["training"]
+    assert record["steps"] == 80 and record["tasks"] == ["push", "lift"]
+    assert "train_bundled.py" in record["command"]
