@@ -8,6 +8,53 @@ def _add_commands(sub: argparse._SubParsersAction) -> None:
     """Registers every subcommand; each sets `func(args) -> int` as its handler."""
     _add_demo(sub)
     _add_train(sub)
+    _add_eval(sub)
+    _add_plot(sub)
+
+
+def _add_eval(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("eval", help="evaluate commitment strategies on a task",
+                       description="Evaluate strategies on a task of the suite with its bundled "
+                       "policy; print the table and write a versioned JSON and CSV.")
+    p.add_argument("--task", required=True, help="task name (see a3_jax.envs.names())")
+    p.add_argument("--strategy", default="a3,fixed-grid",
+                   help="comma-separated: a3, a3-released, fixed:L, fixed-grid (default: a3,fixed-grid)")
+    p.add_argument("--episodes", type=int, default=64, help="episodes per strategy (per l for the grid)")
+    p.add_argument("--perturb", default=None, help="observation perturbation, e.g. noise:0.02, mask:0.3, stale:3")
+    p.add_argument("--policy", default=None, help="bundled policy name or directory (default: the task's)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--capacity", type=int, default=None, help="decisions per policy batch")
+    p.add_argument("--out", default="a3_results", help="directory for the results files")
+    p.add_argument("--no-timing", action="store_true", help="skip the per-decision latency measurement")
+    p.add_argument("--distributed", action="store_true", help="call jax.distributed.initialize() first")
+    p.set_defaults(func=_eval)
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from a3_jax.eval import run
+
+    path = run.evaluate_task(args.task, args.strategy.split(","), episodes=args.episodes,
+                             seed=args.seed, perturb=args.perturb, policy=args.policy,
+                             capacity=args.capacity, out_dir=args.out, timing=not args.no_timing,
+                             distributed=args.distributed)
+    print(f"wrote {path} and {path.with_suffix('.csv')}")
+    return 0
+
+
+def _add_plot(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plot", help="draw the figures of a results file")
+    p.add_argument("results", nargs="+", help="results JSON files written by a3 eval / a3 demo")
+    p.add_argument("--out", default=None, help="directory for the PNGs (default: beside each file)")
+    p.set_defaults(func=_plot)
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from a3_jax.eval import plots
+
+    for path in args.results:
+        for png in plots.plot_results(path, args.out):
+            print(png)
+    return 0
 
 
 def _add_demo(sub: argparse._SubParsersAction) -> None:
