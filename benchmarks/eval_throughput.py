@@ -1,0 +1,78 @@
+"""Environment steps per second with the policy in the loop, and the harness's compute waste.
+
+For each strategy (fixed:1, fixed:H, a3 by default) and batch size N: one whole-episode rollout of
+N environments of the task with its bundled policy, compiled first (a separate, untimed run), then
+timed on fresh episodes. Reported: simulated env-steps/s (N·T per wall second), executed env-steps/s
+(steps of still-running episodes), decisions/s, and the waste ratio `spent/needed` of policy lanes
+(the harness serves decisions in batches of `capacity`; 1.0 = no padding).
+
+    python benchmarks/eval_throughput.py --batch-sizes 1024,8192,32768 --out benchmarks/results/eval_throughput.json
+"""
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+import jax
+import numpy as np
+
+from a3_jax import strategies
+from a3_jax.eval.evaluate import meta
+from a3_jax.eval.rollout import compiled_rollout, initial_states
+from a3_jax.eval.tasks import load_task
+
+
+def measure(setup, spec: str, num_envs: int, capacity: int | None) -> dict:
+    strategy = strategies.parse(spec, setup.policy)
+    run = compiled_rollout(setup.env, strategy, num_envs, capacity, setup.observe)
+    ids = np.arange(num_envs, dtype=np.int32)
+    state = initial_states(strategy, num_envs)
+    start = time.perf_counter()
+    jax.block_until_ready(run(setup.params, jax.random.key(0), ids, ids, state))
+    compile_s = time.perf_counter() - start
+    start = time.perf_counter()
+    out = jax.block_until_ready(run(setup.params, jax.random.key(1), ids, ids, state))
+    wall = time.perf_counter() - start
+    steps = setup.env.episode_length
+    executed = int(np.sum(out.stats.steps))
+    decisions = int(np.sum(out.stats.decisions))
+    return {"strategy": spec, "num_envs": num_envs, "capacity": capacity, "episode_steps": steps,
+            "compile_and_first_run_s": compile_s, "wall_s": wall,
+            "sim_steps_per_s": num_envs * steps / wall, "executed_steps_per_s": executed / wall,
+            "decisions_per_s": decisions / wall, "success_rate": float(np.mean(out.stats.success)),
+            "mean_horizon": float(np.sum(out.stats.horizon_sum)) / max(decisions, 1),
+            "spent": int(out.spent), "needed": int(out.needed),
+            "waste": int(out.spent) / max(int(out.needed), 1)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--task", default="pick_place")
+    parser.add_argument("--strategies", default=None, help="default: fixed:1,fixed:H,a3")
+    parser.add_argument("--batch-sizes", default=None, help="default: 1024,8192,32768 (GPU) or 16,64 (CPU)")
+    parser.add_argument("--capacity", type=int, default=None, help="decisions per policy batch (default: N/32)")
+    parser.add_argument("--out", default="benchmarks/results/eval_throughput.json")
+    args = parser.parse_args()
+    setup = load_task(args.task)
+    on_cpu = jax.devices()[0].platform == "cpu"
+    sizes = [int(b) for b in (args.batch_sizes or ("16,64" if on_cpu else "1024,8192,32768")).split(",")]
+    specs = (args.strategies or f"fixed:1,fixed:{setup.policy.horizon},a3").split(",")
+    rows = []
+    for spec in specs:
+        for n in sizes:
+            row = measure(setup, spec, n, args.capacity)
+            rows.append(row)
+            print(f"{spec:>9} N={n:>6}: {row['sim_steps_per_s']:>12,.0f} env-steps/s "
+                  f"({row['executed_steps_per_s']:>12,.0f} executed), {row['decisions_per_s']:>10,.0f} "
+                  f"decisions/s, waste {row['waste']:.3f}, compile {row['compile_and_first_run_s']:.0f} s",
+                  flush=True)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"meta": meta(task=args.task, policy=setup.policy_name), "rows": rows}, indent=1))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

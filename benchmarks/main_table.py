@@ -1,0 +1,82 @@
+"""The main table: every task (nominal and dynamic), the fixed-horizon grid and A³, with plots.
+
+For each task: `a3_jax.eval.run.evaluate_task(task, ["a3", "fixed-grid"], episodes=N)` (every
+strategy on the same N episodes), its results file and figures under `--out`, and one Markdown
+table with, per task, the best fixed horizon (chosen per task, as the paper's grid search does), A³,
+and the verdict: A³ wins or loses when the 95 % intervals do not overlap, else it ties.
+
+    python benchmarks/main_table.py --episodes 1000 --out benchmarks/results/main_table
+"""
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+import jax
+
+from a3_jax import envs
+from a3_jax.eval import plots, results
+from a3_jax.eval.evaluate import best_fixed, meta
+from a3_jax.eval.run import evaluate_task
+
+
+def verdict(a3: dict, fixed: dict) -> str:
+    if a3["ci95_low"] > fixed["ci95_high"]:
+        return "A³ wins"
+    if a3["ci95_high"] < fixed["ci95_low"]:
+        return "A³ loses"
+    return "tie"
+
+
+def markdown(per_task: dict[str, list[dict]], info: dict) -> str:
+    lines = [f"# Main table: A³ against the fixed-horizon grid",
+             "",
+             f"Device: {info['device']} ({info['platform']}), jax {info['jax']}, {info['date']}; "
+             f"{info['episodes']} episodes per cell, every strategy on the same episodes; "
+             "success ± half-width of the 95 % Wilson interval. Best fixed = the l with the highest "
+             "success on this task (ties: fewer calls). Verdict: win/loss when the intervals do not "
+             "overlap, else tie. Produced by `python benchmarks/main_table.py`.",
+             "",
+             "| task | best fixed l | success (best fixed) | calls/ep | A³ success | A³ mean l* | A³ calls/ep | verdict | fixed-grid success l=1…H |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+
+    def pct(r):
+        return f"{100 * r['success_rate']:.1f} ± {50 * (r['ci95_high'] - r['ci95_low']):.1f}"
+
+    for task, rows in per_task.items():
+        best = best_fixed(rows)
+        a3 = next(r for r in rows if r["strategy"] == "a3")
+        grid = " / ".join(f"{100 * r['success_rate']:.0f}" for r in rows if r["strategy"].startswith("fixed:"))
+        lines.append(f"| {task} | {best['strategy'].split(':')[1]} | {pct(best)} | {best['forward_calls']:.1f} "
+                     f"| {pct(a3)} | {a3['mean_horizon']:.2f} | {a3['forward_calls']:.1f} | "
+                     f"{verdict(a3, best)} | {grid} |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--tasks", default=None, help="comma-separated (default: every registered task)")
+    parser.add_argument("--out", default="benchmarks/results/main_table")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    out = Path(args.out)
+    tasks = args.tasks.split(",") if args.tasks else list(envs.names())
+    per_task = {}
+    for task in tasks:
+        start = time.perf_counter()
+        path = evaluate_task(task, ["a3", "fixed-grid"], episodes=args.episodes, seed=args.seed,
+                             out_dir=out, progress=lambda line: None)
+        per_task[task] = results.read(path)["rows"]
+        plots.plot_results(path)
+        print(f"{task}: {time.perf_counter() - start:.0f} s", flush=True)
+    info = meta(episodes=args.episodes)
+    (out / "main_table.md").write_text(markdown(per_task, info))
+    (out / "main_table.json").write_text(json.dumps({"meta": info, "rows": per_task}, indent=1))
+    print((out / "main_table.md").read_text())
+
+
+if __name__ == "__main__":
+    main()
