@@ -42,8 +42,9 @@ def _train(args: argparse.Namespace) -> int:
         tasks or None, out=args.out, steps=args.steps, data_dirs=args.data,
         model_preset=args.preset, seed=args.seed, num_episodes=args.episodes,
         batch_size=args.batch_size, horizon=args.horizon, progress=not args.no_progress)
+    val = metrics["final_val_loss"]
     print(f"trained {metrics['step']} steps on {', '.join(metrics['tasks'])}: train loss "
-          f"{metrics['final_train_loss']:.4f}, val loss {metrics['final_val_loss']}; "
+          f"{metrics['final_train_loss']:.4f}, val loss {'-' if val is None else f'{val:.4f}'}; "
           f"policy in {directory}")
     return 0
 

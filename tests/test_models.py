@@ -199,13 +199,17 @@ def test_bfloat16_compute_gives_float32_velocity(policy, params):
 
 
 def test_save_and_load_policy_bit_identical(tmp_path, policy, params):
-    directory = models.save_policy(tmp_path / "p", CONFIG, params, tasks=["a", "b"])
+    saved = models.save_policy(tmp_path / "p", CONFIG, params, tasks=["a", "b"])
+    directory = shutil.move(saved, tmp_path / "moved")  # nothing in it may depend on its path
     loaded_policy, loaded = models.load_policy(directory)
     assert loaded_policy == policy
     assert jax.tree.structure(loaded) == jax.tree.structure(params)
     for a, b in zip(jax.tree.leaves(loaded), jax.tree.leaves(params)):
         assert a.dtype == b.dtype and np.array_equal(a, b)
     assert models.info(str(directory))["tasks"] == ["a", "b"]
+    assert str(tmp_path) not in "".join(  # orbax's commit_success.txt is a log line, never read
+        p.read_text(errors="ignore") for p in pathlib.Path(directory).rglob("*")
+        if p.is_file() and p.name != "commit_success.txt")
     with pytest.raises(FileExistsError):
         models.save_policy(directory, CONFIG, params)
 

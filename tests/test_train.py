@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from a3_jax import flow, models, train
-from a3_jax.train import chunks, demos as demos_lib, recipe, state as state_lib, synthetic
+from a3_jax.train import chunks, recipe, state as state_lib, synthetic
 from tests import training_setup as setup
 
 

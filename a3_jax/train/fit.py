@@ -146,7 +146,7 @@ def fit(config: TrainConfig, datasets: Any, key: Array, *, checkpoint_dir: Any =
         history["train_loss"].append([step, loss])
         postfix = {"loss": f"{loss:.4f}", "lr": f"{float(schedule(step)):.2e}",
                    "samples/s": f"{num_steps * config.batch_size / seconds:,.0f}"}
-        if step % config.eval_every == 0 or step == config.steps:
+        if data.val.num_samples and (step % config.eval_every == 0 or step == config.steps):
             history["val_loss"].append([step, evaluate(state)])
         if history["val_loss"]:
             postfix["val"] = f"{history['val_loss'][-1][1]:.4f}"

@@ -18,7 +18,7 @@ from a3_jax.models.bundle import TRAINING_JSON, save_policy
 from a3_jax.models.config import preset
 from a3_jax.models.serialization import write_json
 from a3_jax.train.config import TrainConfig
-from a3_jax.train.demos import Demos, as_demos, identity, write_demos
+from a3_jax.train.demos import Demos, as_demos, write_demos
 from a3_jax.train.fit import fit
 
 PRESET_TRAINING = {

@@ -53,7 +53,8 @@ def train_steps(state: TrainState, data: ChunkData, obs_stats: dict, *, policy: 
 
     Step s draws its batch from `batch_indices(data_key, s, …)` and its noise from
     `fold_in(noise_key, s)`, both keys split from `state.rng`: the result depends only on the state
-    and the data, never on how the steps were grouped into calls.
+    and the data, never on how the steps were grouped into calls. The input state's buffers are
+    donated: use the returned state, not the argument, afterwards.
 
     Returns:
       the new state and `{"loss": (num_steps,), "grad_norm": (num_steps,)}` (norm before clipping).
