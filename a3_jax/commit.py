@@ -50,6 +50,8 @@ class A3Config:
       bonus_action: released code: at the first failed position commit the verifier's re-decoded
         action (the sequential query's) as one extra step.
       shared_verify_noise: one noise for all verification queries (default: fresh per query).
+      unroll: unroll both Euler loops into straight-line code (fewer kernel launches on a GPU,
+        longer compiles; results are identical).
     """
 
     num_samples: int = 8
@@ -71,6 +73,7 @@ class A3Config:
     verification: str = "paper"
     bonus_action: bool = False
     shared_verify_noise: bool = False
+    unroll: bool = False
 
     def __post_init__(self):
         if self.action_scale is not None:
@@ -223,7 +226,7 @@ def commit(params: Any, obs: Any, key: Array, *, policy: FlowPolicy, config: A3C
     sample_key, verify_key = jax.random.split(key)
 
     chunks = sample_chunks(_checked_velocity(policy, params, ctx, "policy"), sample_key,
-                           config.num_samples, h, a, config.num_steps)
+                           config.num_samples, h, a, config.num_steps, config.unroll)
     scale = jnp.ones((a,)) if config.action_scale is None else jnp.asarray(config.action_scale)
     states = integrate.induced_states(norm.denormalize(chunks) * scale,
                                       gripper_dims=config.gripper_dims, rotation=config.rotation,
@@ -245,7 +248,7 @@ def commit(params: Any, obs: Any, key: Array, *, policy: FlowPolicy, config: A3C
         _checked_velocity(v_policy, v_params, v_ctx, "verifier"), draft, mode.consensus,
         verify_key, num_steps=config.verify_steps, delta=jnp.full((a,), config.delta_scale),
         continuous_dims=continuous, mode=config.verification,
-        shared_noise=config.shared_verify_noise)
+        shared_noise=config.shared_verify_noise, unroll=config.unroll)
 
     v_inv, v_seq = checked.v_inv, checked.v_seq
     if config.bonus_action:

@@ -24,13 +24,15 @@ def euler_times(num_steps: int) -> Array:
     return 1.0 - jnp.arange(num_steps, dtype=jnp.float32) / num_steps
 
 
-def sample(velocity_fn: VelocityFn, noise: Array, num_steps: int) -> Array:
+def sample(velocity_fn: VelocityFn, noise: Array, num_steps: int, unroll: bool = False) -> Array:
     """Integrates the flow from noise (`t = 1`) to data (`t = 0`) with `num_steps` Euler steps.
 
     Args:
       velocity_fn: `(x_t (H, A), t ()) -> (H, A)`.
       noise: `(H, A)` float, the starting point `x_1 = ε`.
       num_steps: N, a Python int ≥ 1 (static).
+      unroll: unroll the N steps into straight-line code (no loop: fewer launches on a GPU, a
+        longer compile).
 
     Returns:
       `(H, A)` the sample `x_0`.
@@ -40,7 +42,7 @@ def sample(velocity_fn: VelocityFn, noise: Array, num_steps: int) -> Array:
     def step(x, t):
         return x - dt * velocity_fn(x, t), None
 
-    x, _ = jax.lax.scan(step, noise, euler_times(num_steps))
+    x, _ = jax.lax.scan(step, noise, euler_times(num_steps), unroll=unroll)
     return x
 
 
@@ -50,7 +52,7 @@ def _broadcast_mask(mask: Array, like: Array) -> Array:
 
 
 def inpaint(velocity_fn: VelocityFn, noise: Array, known: Array, known_mask: Array,
-            num_steps: int) -> Array:
+            num_steps: int, unroll: bool = False) -> Array:
     """Samples `x_0` with the known positions held at `known` by hard replacement.
 
     Before every velocity call the known positions are set to their noised value on the same noise,
@@ -63,6 +65,7 @@ def inpaint(velocity_fn: VelocityFn, noise: Array, known: Array, known_mask: Arr
       known: `(H, A)` values to hold (only the masked entries are read).
       known_mask: `(H,)` bool over positions, or `(H, A)` bool over entries; True = held.
       num_steps: N ≥ 1 (static).
+      unroll: unroll the loop (see `sample`).
 
     Returns:
       `(H, A)`: `known` at known entries (bit-exact), the re-decoded sample elsewhere.
@@ -74,7 +77,7 @@ def inpaint(velocity_fn: VelocityFn, noise: Array, known: Array, known_mask: Arr
         x = jnp.where(mask, t * noise + (1.0 - t) * known, x)
         return x - dt * velocity_fn(x, t), None
 
-    x, _ = jax.lax.scan(step, noise, euler_times(num_steps))
+    x, _ = jax.lax.scan(step, noise, euler_times(num_steps), unroll=unroll)
     return jnp.where(mask, known, x)
 
 

@@ -8,7 +8,7 @@ Array = jax.Array
 
 
 def sample_chunks(velocity_fn: flow.VelocityFn, key: Array, num_samples: int, horizon: int,
-                  action_dim: int, num_steps: int) -> Array:
+                  action_dim: int, num_steps: int, unroll: bool = False) -> Array:
     """Draws K chunks `A^(k)` from ε^(k) ~ N(0, I), vmapped over K with one shared context.
 
     Args:
@@ -17,9 +17,10 @@ def sample_chunks(velocity_fn: flow.VelocityFn, key: Array, num_samples: int, ho
       num_samples: K ≥ 1 (static).
       horizon, action_dim: H and A (static).
       num_steps: Euler steps N (static).
+      unroll: unroll the Euler loop (see `flow.sample`).
 
     Returns:
       `(K, H, A)` chunks, normalised action units.
     """
     noise = jax.random.normal(key, (num_samples, horizon, action_dim))
-    return jax.vmap(lambda eps: flow.sample(velocity_fn, eps, num_steps))(noise)
+    return jax.vmap(lambda eps: flow.sample(velocity_fn, eps, num_steps, unroll))(noise)

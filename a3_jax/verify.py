@@ -64,7 +64,7 @@ def consensus_rank(consensus: Array) -> Array:
 
 
 def reverify(velocity_fn: flow.VelocityFn, draft: Array, masks: Array, noise: Array,
-             num_steps: int) -> Array:
+             num_steps: int, unroll: bool = False) -> Array:
     """Re-decodes the draft under Q contexts in one vmapped inpainting loop.
 
     Args:
@@ -73,11 +73,12 @@ def reverify(velocity_fn: flow.VelocityFn, draft: Array, masks: Array, noise: Ar
       masks: `(Q, H)` bool, True = held at the draft.
       noise: `(Q, H, A)` one noise per query.
       num_steps: verification Euler steps (static).
+      unroll: unroll the Euler loop (see `flow.sample`).
 
     Returns:
       `(Q, H, A)` re-decoded chunks.
     """
-    return jax.vmap(lambda m, e: flow.inpaint(velocity_fn, e, draft, m, num_steps))(masks, noise)
+    return jax.vmap(lambda m, e: flow.inpaint(velocity_fn, e, draft, m, num_steps, unroll))(masks, noise)
 
 
 def accepted(redecoded: Array, draft: Array, positions: Array, delta: Array,
@@ -100,7 +101,7 @@ def stop_at_first_failure(passed: Array, rank: Array) -> Array:
 
 def verify_draft(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, key: Array, *,
                  num_steps: int, delta: Array, continuous_dims: int, mode: str = "paper",
-                 shared_noise: bool = False) -> Verification:
+                 shared_noise: bool = False, unroll: bool = False) -> Verification:
     """The whole of stage 4.
 
     Args:
@@ -115,6 +116,7 @@ def verify_draft(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, k
         position 0 is always accepted, 2(H − 1) queries verify positions 1 … H−1, and each list stops
         at its first failure (invariance in consensus order, sequential in time order).
       shared_noise: one noise for all queries instead of fresh noise per query.
+      unroll: unroll the Euler loop (see `flow.sample`).
 
     Returns:
       `Verification`.
@@ -131,7 +133,7 @@ def verify_draft(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, k
         noise = jnp.broadcast_to(jax.random.normal(key, (h, a)), (2 * q, h, a))
     else:
         noise = jax.random.normal(key, (2 * q, h, a))
-    out = reverify(velocity_fn, draft, masks, noise, num_steps)
+    out = reverify(velocity_fn, draft, masks, noise, num_steps, unroll)
     ok = accepted(out, draft, jnp.concatenate([positions, positions]), delta, continuous_dims)
     head = jnp.ones((first,), bool)
     v_inv = jnp.concatenate([head, ok[:q]])

@@ -39,22 +39,22 @@ def median_time(fn, args_for, repeats: int) -> float:
 
 
 def measure(preset: str, horizon: int, k: int, num_steps: int, verify_steps: int, repeats: int,
-            action_dim: int = 7, obs_dim: int = 32) -> dict:
+            unroll: bool, action_dim: int = 7, obs_dim: int = 32) -> dict:
     config = models.preset(preset, horizon=horizon, action_dim=action_dim, obs_dim=obs_dim, num_tasks=1)
     policy = models.make_policy(config)
     params = models.init_params(config, jax.random.key(0))
-    a3 = A3Config(num_samples=k, num_steps=num_steps, verify_steps=verify_steps)
+    a3 = A3Config(num_samples=k, num_steps=num_steps, verify_steps=verify_steps, unroll=unroll)
     keys = jax.random.split(jax.random.key(1), repeats + 2)
     obs = [models.make_obs(jax.random.normal(kk, (obs_dim,))) for kk in keys]
 
-    plain = jax.jit(lambda o, kk: sample_chunk(policy, params, o, kk, num_steps))
+    plain = jax.jit(lambda o, kk: sample_chunk(policy, params, o, kk, num_steps, unroll))
     decide = jax.jit(lambda o, kk: commit(params, o, kk, policy=policy, config=a3))
 
     @jax.jit
     def k_samples(o, kk):
         ctx = policy.encode(params, o)
         return sample_chunks(lambda x, t: policy.velocity(params, ctx, x, t), kk, k, horizon,
-                             action_dim, num_steps)
+                             action_dim, num_steps, unroll)
 
     states = [jax.random.normal(kk, (k, horizon, action_dim - 1)) for kk in keys]
     consensus = jax.jit(lambda s: cluster.mode_consensus(s, window=a3.window, threshold=a3.cluster_threshold,
@@ -64,7 +64,7 @@ def measure(preset: str, horizon: int, k: int, num_steps: int, verify_steps: int
     t_commit = median_time(decide, lambda i: (obs[i], keys[i]), repeats)
     t_cluster = median_time(consensus, lambda i: (states[i],), repeats)
     return {
-        "preset": preset, "horizon": horizon, "num_samples": k, "num_steps": num_steps,
+        "preset": preset, "unroll": unroll, "horizon": horizon, "num_samples": k, "num_steps": num_steps,
         "verify_steps": verify_steps, "parameters": models.num_parameters(params),
         "plain_ms": 1e3 * t_plain, "k_samples_ms": 1e3 * t_k, "commit_ms": 1e3 * t_commit,
         "cluster_ms": 1e3 * t_cluster,
@@ -83,17 +83,19 @@ def main() -> None:
     parser.add_argument("--num-steps", type=int, default=10)
     parser.add_argument("--verify-steps", type=int, default=5)
     parser.add_argument("--repeats", type=int, default=30)
+    parser.add_argument("--unroll", default="0,1", help="loop variants to time: 0 = lax.scan loop, 1 = unrolled")
     args = parser.parse_args()
     device = jax.devices()[0]
     preset = args.preset or ("small" if device.platform == "cpu" else "large")
     rows = []
-    for h in map(int, args.horizons.split(",")):
-        for k in map(int, args.samples.split(",")):
-            row = measure(preset, h, k, args.num_steps, args.verify_steps, args.repeats)
-            rows.append(row)
-            print(f"H={h:>2} K={k:>2}: plain {row['plain_ms']:7.2f} ms  K-sample {row['k_samples_ms']:7.2f}  "
-                  f"cluster {row['cluster_ms']:6.2f}  commit {row['commit_ms']:7.2f}  ratio {row['ratio']:.2f}",
-                  flush=True)
+    for unroll in (bool(int(u)) for u in args.unroll.split(",")):
+        for h in map(int, args.horizons.split(",")):
+            for k in map(int, args.samples.split(",")):
+                row = measure(preset, h, k, args.num_steps, args.verify_steps, args.repeats, unroll)
+                rows.append(row)
+                print(f"unroll={int(unroll)} H={h:>2} K={k:>2}: plain {row['plain_ms']:7.2f} ms  "
+                      f"K-sample {row['k_samples_ms']:7.2f}  cluster {row['cluster_ms']:6.2f}  "
+                      f"commit {row['commit_ms']:7.2f}  ratio {row['ratio']:.2f}", flush=True)
     meta = {"device": device.device_kind, "platform": device.platform, "jax": jax.__version__,
             "host": platform.node(), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "preset": preset}
     out = Path(args.out)

@@ -230,3 +230,12 @@ def test_config_is_hashable_and_public_names_exist():
     assert A3Config(action_scale=[0.1, 0.1, 1.0]).action_scale == (0.1, 0.1, 1.0)
     for name in a3_jax.__all__:
         assert hasattr(a3_jax, name)
+
+
+def test_unrolled_loops_give_the_same_decision():
+    policy = TargetPolicy(horizon=6, action_dim=3, scatter_from=3)
+    for key in keys(4, seed=11):
+        loop = commit(None, jnp.zeros(3), key, policy=policy)
+        flat = commit(None, jnp.zeros(3), key, policy=policy, config=A3Config(unroll=True))
+        np.testing.assert_allclose(flat.actions, loop.actions, atol=1e-6)
+        assert int(flat.horizon) == int(loop.horizon)

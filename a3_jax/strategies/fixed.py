@@ -21,11 +21,12 @@ class FixedState(NamedTuple):
     horizon: Array
 
 
-def sample_chunk(policy: FlowPolicy, params, obs, key: Array, num_steps: int) -> Array:
+def sample_chunk(policy: FlowPolicy, params, obs, key: Array, num_steps: int,
+                 unroll: bool = False) -> Array:
     """One chunk from the policy, denormalised, `(H, A)`: encode once, `num_steps` Euler steps."""
     ctx = policy.encode(params, obs)
     noise = jax.random.normal(key, (policy.horizon, policy.action_dim))
-    chunk = flow.sample(lambda x, t: policy.velocity(params, ctx, x, t), noise, num_steps)
+    chunk = flow.sample(lambda x, t: policy.velocity(params, ctx, x, t), noise, num_steps, unroll)
     return normalization(policy, params).denormalize(chunk)
 
 
