@@ -58,16 +58,29 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 def _add_demo(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="A³ decisions on an analytic policy with a known answer")
-    p.add_argument("--decisions", type=int, default=200)
+    p = sub.add_parser("demo", help="A³ vs the fixed-horizon grid on a bundled task (CPU: minutes)",
+                       description="Evaluate A³ and every fixed horizon on the same episodes of a "
+                       "bundled MJX task with its bundled policy; print the table, save results "
+                       "and plots. --gpu scales it up to 1000 episodes per strategy.")
+    p.add_argument("--task", default="pick_place")
+    p.add_argument("--episodes", type=int, default=None, help="episodes per strategy (default 24, --gpu 1000)")
+    p.add_argument("--gpu", action="store_true", help="the full-size run for a GPU")
+    p.add_argument("--out", default="a3_results/demo")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--analytic", action="store_true",
+                   help="instead: A³ on an analytic policy whose answer is known (no simulator)")
     p.set_defaults(func=_demo)
 
 
 def _demo(args: argparse.Namespace) -> int:
     from a3_jax import demo
 
-    print(demo.run(decisions=args.decisions, seed=args.seed))
+    if args.analytic:
+        print(demo.analytic(seed=args.seed))
+        return 0
+    episodes = args.episodes or (1000 if args.gpu else 24)
+    for path in demo.suite(args.task, episodes=episodes, out=args.out, seed=args.seed):
+        print(f"wrote {path}")
     return 0
 
 

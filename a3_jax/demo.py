@@ -1,8 +1,12 @@
-"""`a3 demo`: A³ decisions on an analytic flow policy whose right answer is known.
+"""`a3 demo`: A³ against the fixed-horizon grid on a bundled task, and an analytic sanity check.
 
-The policy flows noise exactly onto a fixed plan for the first `agree` positions and leaves the
-rest at their noise, so its samples agree up to `agree` and scatter beyond: A³ should commit
-`agree` actions (occasionally one or two more, when a scattered sample happens to re-confirm).
+`suite()` (the default `a3 demo`) loads a bundled policy, evaluates A³ and every fixed horizon on
+the same episodes of an MJX task, prints the table and saves the results file and its plots.
+
+`analytic()` (`a3 demo --analytic`) needs no simulator: its flow policy maps noise exactly onto a
+fixed plan for the first `agree` positions and leaves the rest at their noise, so its samples agree
+up to `agree` and scatter beyond, and A³ should commit `agree` actions (occasionally one or two
+more, when a scattered sample happens to re-confirm).
 """
 
 import dataclasses
@@ -30,7 +34,21 @@ class AgreeUpTo:
         return jnp.where(free, 0.0, (x_t - ctx) / t)
 
 
-def run(decisions: int = 200, seed: int = 0) -> str:
+def suite(task: str = "pick_place", episodes: int = 24, out: str = "a3_results/demo", seed: int = 0,
+          progress=print) -> list:
+    """Evaluates A³ and the fixed grid on `task` (`episodes` each), prints the table, draws plots.
+
+    Returns the paths written: the results JSON and CSV, then the PNGs.
+    """
+    from a3_jax.eval import plots
+    from a3_jax.eval.run import evaluate_task
+
+    path = evaluate_task(task, ["a3", "fixed-grid"], episodes=episodes, seed=seed, out_dir=out,
+                         progress=progress)
+    return [path, path.with_suffix(".csv"), *plots.plot_results(path)]
+
+
+def analytic(decisions: int = 200, seed: int = 0) -> str:
     """Commits `decisions` times for each `agree` in 0 … H and tabulates the committed horizons."""
     lines = ["agree  mean l*  histogram of l* over 1..10 (paper config, K=8)"]
     keys = jax.random.split(jax.random.key(seed), decisions)
