@@ -1,12 +1,17 @@
-"""XLA flags that keep batched MJX usable on the CPU backend.
+"""XLA flags that keep batched MJX usable on the CPU backend of jaxlib 0.10.
 
 With jax 0.10 on CPU, batched MJX was seen to hang inside `block_until_ready` at batch >= 512 and to
 slow sharply with joint-chain depth; turning off XLA:CPU's fusion emitters and its
-concurrency-optimised scheduler cured both. The flags name only the CPU backend, so they are inert on
-GPU. They must be in the environment before JAX creates its CPU client, which is why `a3_jax` sets
-them on import; a flag the user already set (to any value) is left as it is.
+concurrency-optimised scheduler cured both. They must be in the environment before JAX creates its
+CPU client, which is why `a3_jax` sets them on import; a flag the user already set (to any value) is
+left as it is.
+
+Only jaxlib 0.10 gets them: jaxlib 0.11 (the GPU image, measured on an H100 on 2026-12-13) no longer
+knows `--xla_cpu_use_fusion_emitters` and aborts at start-up on an unknown flag ("Unknown flag in
+XLA_FLAGS"), so setting it there would break every program.
 """
 
+import importlib.metadata
 import os
 
 CPU_FLAGS = (
@@ -22,6 +27,17 @@ def with_cpu_flags(xla_flags: str) -> str:
     return " ".join([xla_flags.strip(), *missing]).strip()
 
 
+def needs_cpu_flags(jaxlib_version: str | None = None) -> bool:
+    """Whether this jaxlib (default: the installed one) is the 0.10 series that needs and knows them."""
+    if jaxlib_version is None:
+        try:
+            jaxlib_version = importlib.metadata.version("jaxlib")
+        except importlib.metadata.PackageNotFoundError:
+            return False
+    return jaxlib_version.split(".")[:2] == ["0", "10"]
+
+
 def set_cpu_flags() -> None:
-    """Adds `CPU_FLAGS` to `os.environ['XLA_FLAGS']` without clobbering flags already there."""
-    os.environ["XLA_FLAGS"] = with_cpu_flags(os.environ.get("XLA_FLAGS", ""))
+    """Adds `CPU_FLAGS` to `os.environ['XLA_FLAGS']` on jaxlib 0.10, keeping flags already there."""
+    if needs_cpu_flags():
+        os.environ["XLA_FLAGS"] = with_cpu_flags(os.environ.get("XLA_FLAGS", ""))

@@ -19,3 +19,9 @@ def test_import_sets_them(monkeypatch):
     import os
     flags = os.environ["XLA_FLAGS"]
     assert flags.startswith("--xla_dump_to=/tmp/x") and all(f in flags for f in _xla_flags.CPU_FLAGS)
+
+
+def test_only_jaxlib_0_10_gets_them():
+    assert _xla_flags.needs_cpu_flags("0.10.2")
+    assert not _xla_flags.needs_cpu_flags("0.11.2")  # aborts on the unknown fusion-emitter flag
+    assert not _xla_flags.needs_cpu_flags("0.9.0")
