@@ -1,0 +1,475 @@
+"""The environment interface shared by every MJX task: `State`, `ManipulationEnv`, one control step.
+
+Interface (in the spirit of mujoco_playground's `MjxEnv`): an environment is a frozen, hashable
+dataclass (so it can be a static `jax.jit` argument) with two pure functions,
+
+    state = env.reset(key)            # key: (2,) uint32 raw PRNG key
+    state = env.step(state, action)   # action: (env.action_dim,) float
+
+both jittable and vmappable. `State` is a pytree; see its docstring for the fields and the `info`
+keys every task provides.
+
+Action layout, shared by all tasks (delta end-effector commands, then the gripper, LAST):
+
+    (dx, dy, dz, gripper)          tasks without yaw: reach, push
+    (dx, dy, dz, dyaw, gripper)    tasks with yaw:    pick_place, stack, peg_insert (+ dynamic)
+
+Each continuous entry is clipped to [-1, 1] and multiplied by `env.action_scale` (metres per unit for
+x, y, z; radians per unit for yaw) to give the commanded displacement for this control step. The
+hand is kinematic (its joints are prescribed, moving at constant velocity through the physics
+substeps), so the end-effector displacement over one control step equals that command exactly,
+except where the workspace bounds clamp it: A³'s `cumsum(action * action_scale)` over the continuous
+dimensions is the induced end-effector path. The gripper entry is a binary command (scale 1.0):
+`gripper > 0` closes the fingers, `gripper <= 0` opens them; the fingers are position-servoed and take
+a few control steps to travel.
+
+Non-finite actions are *flagged and held*: if any entry of an action is NaN or +-inf, the whole action
+is replaced by "hold": no hand motion and the previous gripper command, and
+`info["nonfinite_action"]` is True for that step. The simulation never sees the non-finite values.
+An action of the wrong shape raises `ValueError` at trace time.
+
+Episodes end (`done`) on success or when `info["step"]` reaches `episode_length`. Stepping a done
+state returns it unchanged (absorbing), so a batched harness can keep stepping finished episodes.
+
+The end-effector point is the grasp point, midway between the finger pads.
+"""
+
+import dataclasses
+import functools
+import os
+from typing import Any, ClassVar
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+# Hand joints come first in every task's qpos/qvel: x, y, z slides, yaw hinge, left, right finger.
+HAND_QPOS = slice(0, 4)
+FINGER_QPOS = slice(4, 6)
+HAND_JOINTS = ("hand_x", "hand_y", "hand_z", "hand_yaw", "left_finger", "right_finger")
+
+FINGER_OPEN = 0.045  # m, servo target of each finger when open (opening 9 cm)
+FINGER_CLOSED = 0.0  # m, servo target when closed (pads meet)
+PAD_HALF_HEIGHT = 0.015  # m, half height of a finger pad (see _gripper.xml)
+PAD_HALF_THICKNESS = 0.005  # m
+PAD_HALF_LENGTH = 0.012  # m, along the hand's x axis
+
+# Workspace of the end-effector point (m); the lower z keeps the pads 1 mm above the table.
+WORKSPACE_LOW = (-0.3, -0.3, PAD_HALF_HEIGHT + 0.001)
+WORKSPACE_HIGH = (0.3, 0.3, 0.3)
+YAW_LIMIT = float(np.pi)  # rad, |commanded yaw| is clamped to this
+
+
+@struct.dataclass
+class State:
+    """One environment's state (a pytree; batch it with `jax.vmap`).
+
+    Attributes:
+      data: `mjx.Data`, the physics state.
+      obs: (obs_dim,) float32, what the policy sees (task-specific layout, see each task's docstring).
+      reward: () float32, 1.0 when the task is solved, else 0.0 (sparse; frozen after `done`).
+      done: () bool, success or time limit reached; further steps leave the state unchanged.
+      success: () bool, the task's success test holds.
+      info: dict of arrays. Every task provides
+        "step": () int32, control steps taken;
+        "phase": () int32, 0 = free-space motion, 1 = contact-critical (grasp, place, insert, push
+          contact), computed from the state after the step;
+        "episode_key": (2,) uint32, a per-episode key drawn at reset (experts derive their
+          per-episode mode from it, so a demonstration's mode is a function of the reset key);
+        "nonfinite_action": () bool, the last action had a non-finite entry and was held;
+        "goal": (3,) float32, where the task wants the end effector / object (m, world frame);
+        "disturb_step": () int32, step at which the dynamic variant displaces the world (-1: never);
+        "disturbed": () bool, the displacement has happened;
+        plus task-specific entries documented in each task module.
+      metrics: dict of () float32 diagnostics (task-specific, e.g. object-to-goal distance).
+    """
+
+    data: mjx.Data
+    obs: jax.Array
+    reward: jax.Array
+    done: jax.Array
+    success: jax.Array
+    info: dict[str, Any]
+    metrics: dict[str, Any]
+
+
+_XML_DIR = os.path.dirname(os.path.abspath(__file__))
+
+
+@functools.lru_cache(maxsize=None)
+def load_mj_model(xml_file: str, timestep: float, iterations: int, ls_iterations: int) -> mujoco.MjModel:
+    """Loads a task's MJCF (shipped beside this module) with solver options applied.
+
+    Args:
+      xml_file: file name inside `a3_jax/envs/`.
+      timestep: physics timestep (s).
+      iterations: constraint-solver iterations.
+      ls_iterations: line-search iterations.
+
+    Returns:
+      The compiled `mujoco.MjModel`; its first joints are `HAND_JOINTS`, in that order.
+    """
+    model = mujoco.MjModel.from_xml_path(os.path.join(_XML_DIR, xml_file))
+    model.opt.timestep = timestep
+    model.opt.iterations = iterations
+    model.opt.ls_iterations = ls_iterations
+    names = tuple(model.joint(i).name for i in range(len(HAND_JOINTS)))
+    if names != HAND_JOINTS:
+        raise ValueError(f"{xml_file}: first joints must be {HAND_JOINTS}, got {names}")
+    return model
+
+
+@functools.lru_cache(maxsize=None)
+def _mjx_model_and_data(xml_file: str, timestep: float, iterations: int, ls_iterations: int):
+    mj_model = load_mj_model(xml_file, timestep, iterations, ls_iterations)
+    with jax.ensure_compile_time_eval():  # concrete arrays even when first called under a trace
+        model = mjx.put_model(mj_model)
+        return model, mjx.make_data(model)
+
+
+def yaw_quat(yaw: jax.Array) -> jax.Array:
+    """(..., ) yaw (rad) -> (..., 4) quaternion (w, x, y, z) of a rotation about world z."""
+    half = 0.5 * yaw
+    zero = jnp.zeros_like(half)
+    return jnp.stack([jnp.cos(half), zero, zero, jnp.sin(half)], axis=-1)
+
+
+def quat_yaw(quat: jax.Array) -> jax.Array:
+    """(..., 4) quaternion (w, x, y, z) -> (...,) yaw (rad) of its rotation's x axis about world z."""
+    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+    return jnp.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def quat_rot6(quat: jax.Array) -> jax.Array:
+    """(4,) unit quaternion (w, x, y, z) -> (6,) first two columns of its rotation matrix."""
+    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
+    col0 = jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)])
+    col1 = jnp.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)])
+    return jnp.concatenate([col0, col1])
+
+
+def quat_up_z(quat: jax.Array) -> jax.Array:
+    """(4,) quaternion -> () z component of the rotated body z axis (1 = upright)."""
+    return 1.0 - 2.0 * (quat[1] * quat[1] + quat[2] * quat[2])
+
+
+def wrap_quarter(angle: jax.Array) -> jax.Array:
+    """Wraps an angle (rad) to [-pi/4, pi/4): the yaw of a square modulo its 90 degree symmetry."""
+    quarter = 0.5 * jnp.pi
+    return jnp.mod(angle + 0.5 * quarter, quarter) - 0.5 * quarter
+
+
+def sample_separated(key: jax.Array, low, high, anchors: jax.Array, min_dist, num_candidates: int = 32):
+    """Draws a uniform point in the box [low, high] at least `min_dist` from every anchor (static shapes).
+
+    Draws `num_candidates` points and returns the first that satisfies the constraint (the one with
+    the largest clearance if none does, which happens with negligible probability for the
+    workspaces used here).
+
+    Args:
+      key: PRNG key.
+      low, high: (D,) bounds (m).
+      anchors: (N, D) points to keep away from (m).
+      min_dist: minimum distance (m), a scalar or one per anchor (N,).
+      num_candidates: candidates drawn.
+
+    Returns:
+      (D,) float32 point.
+    """
+    low, high = jnp.asarray(low, jnp.float32), jnp.asarray(high, jnp.float32)
+    cand = jax.random.uniform(key, (num_candidates, low.shape[0]), minval=low, maxval=high)
+    # clearance: how far the tightest constraint is from being violated, per candidate
+    gaps = jnp.linalg.norm(cand[:, None, :] - anchors[None, :, :], axis=-1) - jnp.asarray(min_dist)
+    clearance = jnp.min(gaps, axis=1)
+    ok = clearance >= 0
+    index = jnp.where(jnp.any(ok), jnp.argmax(ok), jnp.argmax(clearance))
+    return cand[index]
+
+
+@dataclasses.dataclass(frozen=True)
+class ManipulationEnv:
+    """Base of every task: a free-floating parallel gripper above a table, simulated by MJX.
+
+    Subclasses set the class constants and implement `_init`, `_obs`, `_success`, `_phase`,
+    `_metrics` and, for the dynamic variant, `_disturb`. Fields are the overridable configuration
+    (`a3_jax.envs.make(name, **overrides)`), except `name` and `dynamic`, which the registry fixes.
+
+    Attributes:
+      name: registered task name.
+      episode_length: time limit, control steps.
+      substeps: physics steps per control step.
+      timestep: physics timestep (s); `control_dt = substeps * timestep`.
+      xyz_scale: metres of end-effector motion per unit of action, per control step.
+      yaw_scale: radians of yaw per unit of action, per control step (tasks with yaw).
+      solver_iterations: constraint-solver (Newton) iterations per physics step.
+      ls_iterations: line-search iterations.
+      dynamic: whether the world is displaced once during the episode (the `_dynamic` variants).
+      disturb_window: (first, last) control step, inclusive, between which the displacement happens.
+    """
+
+    name: str
+    episode_length: int
+    substeps: int = 4
+    timestep: float = 0.01
+    xyz_scale: float = 0.02
+    yaw_scale: float = 0.1
+    solver_iterations: int = 2
+    ls_iterations: int = 4
+    dynamic: bool = False
+    disturb_window: tuple[int, int] = (20, 45)
+
+    XML: ClassVar[str]
+    OBS_DIM: ClassVar[int]
+    USE_YAW: ClassVar[bool]
+    FIXED: ClassVar[tuple[str, ...]] = ("name", "dynamic")
+
+    def __post_init__(self):
+        if self.episode_length < 1:
+            raise ValueError(f"episode_length must be >= 1, got {self.episode_length}")
+        if self.substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {self.substeps}")
+        if not self.timestep > 0:
+            raise ValueError(f"timestep must be > 0, got {self.timestep}")
+        if not (self.xyz_scale > 0 and self.yaw_scale > 0):
+            raise ValueError(f"action scales must be > 0, got {self.xyz_scale}, {self.yaw_scale}")
+        if self.solver_iterations < 1 or self.ls_iterations < 1:
+            raise ValueError("solver_iterations and ls_iterations must be >= 1")
+        lo, hi = self.disturb_window
+        if not 0 <= lo <= hi:
+            raise ValueError(f"disturb_window must be 0 <= first <= last, got {self.disturb_window}")
+
+    # ----------------------------------------------------------------------------------- attributes
+    @property
+    def obs_dim(self) -> int:
+        return self.OBS_DIM
+
+    @property
+    def action_dim(self) -> int:
+        return 5 if self.USE_YAW else 4
+
+    @property
+    def gripper_dims(self) -> int:
+        return 1
+
+    @property
+    def action_scale(self) -> tuple[float, ...]:
+        """Execution units per action unit: (m, m, m[, rad], 1.0 for the gripper)."""
+        xyz = (self.xyz_scale,) * 3
+        return xyz + ((self.yaw_scale,) if self.USE_YAW else ()) + (1.0,)
+
+    @property
+    def unwrapped(self) -> "ManipulationEnv":
+        """The task itself (wrappers in `a3_jax.envs.perturb` return their inner env)."""
+        return self
+
+    @property
+    def control_dt(self) -> float:
+        return self.substeps * self.timestep
+
+    @property
+    def mj_model(self) -> mujoco.MjModel:
+        """The CPU `mujoco.MjModel` of this task (same scene and options as the MJX model)."""
+        return load_mj_model(self.XML, self.timestep, self.solver_iterations, self.ls_iterations)
+
+    @property
+    def mjx_model(self) -> mjx.Model:
+        return _mjx_model_and_data(self.XML, self.timestep, self.solver_iterations, self.ls_iterations)[0]
+
+    def _template_data(self) -> mjx.Data:
+        return _mjx_model_and_data(self.XML, self.timestep, self.solver_iterations, self.ls_iterations)[1]
+
+    # ---------------------------------------------------------------------------------- task hooks
+    def _init(self, key: jax.Array, data: mjx.Data) -> tuple[mjx.Data, dict[str, jax.Array]]:
+        """Randomises the initial physics state; returns it and the task's info entries."""
+        raise NotImplementedError
+
+    def _obs(self, data: mjx.Data, info: dict[str, jax.Array]) -> jax.Array:
+        raise NotImplementedError
+
+    def _success(self, data: mjx.Data, info: dict[str, jax.Array]) -> jax.Array:
+        raise NotImplementedError
+
+    def _phase(self, data: mjx.Data, info: dict[str, jax.Array]) -> jax.Array:
+        raise NotImplementedError
+
+    def _metrics(self, data: mjx.Data, info: dict[str, jax.Array]) -> dict[str, jax.Array]:
+        return {}
+
+    def _update_info(self, data: mjx.Data, info: dict[str, jax.Array]) -> dict[str, jax.Array]:
+        """Task info that follows the physics (e.g. a goal on a movable block), after each step."""
+        return info
+
+    def _disturb(self, data: mjx.Data, info: dict[str, jax.Array]) -> tuple[mjx.Data, dict[str, jax.Array]]:
+        """The dynamic variant's one-off displacement of the world (target, object or fixture)."""
+        return data, info
+
+    # --------------------------------------------------------------------------------- interface
+    def reset(self, key: jax.Array) -> State:
+        """Starts an episode.
+
+        Args:
+          key: (2,) uint32 raw PRNG key (`jax.random.PRNGKey(seed)`); the same key gives the same
+            episode.
+
+        Returns:
+          The initial `State` (`info["step"] == 0`, not done).
+        """
+        key = jnp.asarray(key)
+        if key.shape != (2,) or key.dtype != jnp.uint32:
+            raise ValueError(
+                f"{self.name}.reset expects a raw (2,) uint32 PRNG key (jax.random.PRNGKey), "
+                f"got shape {key.shape} dtype {key.dtype}"
+            )
+        k_init, k_episode, k_step, k_dist = jax.random.split(key, 4)
+        data = self._template_data()
+        data, task_info = self._init(k_init, data)
+        lo, hi = self.disturb_window
+        disturb_step = jax.random.randint(k_step, (), lo, hi + 1) if self.dynamic else jnp.asarray(-1)
+        info = {
+            "step": jnp.zeros((), jnp.int32),
+            "phase": jnp.zeros((), jnp.int32),
+            "episode_key": k_episode,
+            "nonfinite_action": jnp.zeros((), bool),
+            "disturb_step": disturb_step.astype(jnp.int32),
+            "disturbed": jnp.zeros((), bool),
+            "disturb_key": k_dist,
+            **task_info,
+        }
+        info["phase"] = self._phase(data, info).astype(jnp.int32)
+        success = self._success(data, info)
+        return State(
+            data=data,
+            obs=self._obs(data, info).astype(jnp.float32),
+            reward=success.astype(jnp.float32),
+            done=success,
+            success=success,
+            info=info,
+            metrics=self._metrics(data, info),
+        )
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """Advances one control step (`substeps` physics steps).
+
+        Args:
+          state: current `State` (unbatched; use `jax.vmap` for batches).
+          action: (action_dim,) real, layout and units in the module docstring.
+
+        Returns:
+          The next `State`; `state` itself if `state.done`.
+        """
+        action = jnp.asarray(action)
+        if action.shape != (self.action_dim,):
+            raise ValueError(
+                f"{self.name}.step expects an action of shape ({self.action_dim},) "
+                f"(layout {'(dx, dy, dz, dyaw, gripper)' if self.USE_YAW else '(dx, dy, dz, gripper)'}), "
+                f"got {action.shape}; batch with jax.vmap"
+            )
+        if not (jnp.issubdtype(action.dtype, jnp.floating) or jnp.issubdtype(action.dtype, jnp.integer)):
+            raise TypeError(f"{self.name}.step expects a real action, got dtype {action.dtype}")
+        action = action.astype(jnp.float32)
+        finite = jnp.all(jnp.isfinite(action))
+        action = jnp.where(finite, jnp.clip(action, -1.0, 1.0), 0.0)
+
+        data, info = state.data, state.info
+        if self.dynamic:
+            hit = (info["step"] == info["disturb_step"]) & ~info["disturbed"]
+            moved_data, moved_info = self._disturb(data, info)
+            data = jax.tree_util.tree_map(lambda m, o: jnp.where(hit, m, o), moved_data, data)
+            info = jax.tree_util.tree_map(lambda m, o: jnp.where(hit, m, o), moved_info, info)
+            info = {**info, "disturbed": info["disturbed"] | hit}
+
+        hand0 = data.qpos[HAND_QPOS]
+        low, high = jnp.asarray(WORKSPACE_LOW), jnp.asarray(WORKSPACE_HIGH)
+        pos1 = jnp.clip(hand0[:3] + action[:3] * self.xyz_scale, low, high)
+        yaw1 = hand0[3]
+        if self.USE_YAW:
+            yaw1 = jnp.clip(hand0[3] + action[3] * self.yaw_scale, -YAW_LIMIT, YAW_LIMIT)
+        hand1 = jnp.concatenate([pos1, yaw1[None]])
+        target = jnp.where(action[-1] > 0, FINGER_CLOSED, FINGER_OPEN)
+        ctrl = jnp.where(finite, jnp.full_like(data.ctrl, target), data.ctrl)
+        data = self._simulate(data.replace(ctrl=ctrl), hand0, hand1)
+
+        info = self._update_info(data, {**info, "step": info["step"] + 1, "nonfinite_action": ~finite})
+        info["phase"] = self._phase(data, info).astype(jnp.int32)
+        success = self._success(data, info)
+        done = success | (info["step"] >= self.episode_length)
+        new_state = State(
+            data=data,
+            obs=self._obs(data, info).astype(jnp.float32),
+            reward=success.astype(jnp.float32),
+            done=done,
+            success=success,
+            info=info,
+            metrics=self._metrics(data, info),
+        )
+        return jax.tree_util.tree_map(lambda old, new: jnp.where(state.done, old, new), state, new_state)
+
+    def _simulate(self, data: mjx.Data, hand0: jax.Array, hand1: jax.Array) -> mjx.Data:
+        """Runs `substeps` physics steps with the hand moving at constant velocity from hand0 to hand1."""
+        model = self.mjx_model
+        velocity = (hand1 - hand0) / self.control_dt
+
+        def substep(data, i):
+            hand = hand0 + (i / self.substeps) * (hand1 - hand0)
+            data = data.replace(
+                qpos=data.qpos.at[HAND_QPOS].set(hand),
+                qvel=data.qvel.at[HAND_QPOS].set(velocity),
+            )
+            return mjx.step(model, data), None
+
+        data, _ = jax.lax.scan(substep, data, jnp.arange(self.substeps, dtype=jnp.float32))
+        return data.replace(qpos=data.qpos.at[HAND_QPOS].set(hand1), qvel=data.qvel.at[HAND_QPOS].set(velocity))
+
+
+# ------------------------------------------------------------------------------ shared state helpers
+def hand_pos(data: mjx.Data) -> jax.Array:
+    """(3,) end-effector (grasp point) position, m."""
+    return data.qpos[0:3]
+
+
+def hand_yaw(data: mjx.Data) -> jax.Array:
+    """() end-effector yaw, rad."""
+    return data.qpos[3]
+
+
+def finger_opening(data: mjx.Data) -> jax.Array:
+    """() distance between the finger pads' inner faces, m."""
+    return data.qpos[4] + data.qpos[5]
+
+
+def gripper_closing(data: mjx.Data) -> jax.Array:
+    """() bool, the last gripper command was 'close'."""
+    return data.ctrl[0] < 0.5 * FINGER_OPEN
+
+
+def set_hand(data: mjx.Data, pos: jax.Array, yaw: jax.Array, opening: float = 2 * FINGER_OPEN) -> mjx.Data:
+    """Places the hand at `pos` (3,) m with `yaw` rad and the fingers at `opening` m, at rest."""
+    qpos = data.qpos.at[0:3].set(pos).at[3].set(yaw).at[4:6].set(0.5 * opening)
+    return data.replace(
+        qpos=qpos, qvel=jnp.zeros_like(data.qvel), ctrl=jnp.full_like(data.ctrl, FINGER_OPEN)
+    )
+
+
+def free_body(data: mjx.Data, qpos_adr: int) -> tuple[jax.Array, jax.Array]:
+    """(3,) position and (4,) quaternion of the free joint whose qpos starts at `qpos_adr`."""
+    return data.qpos[qpos_adr : qpos_adr + 3], data.qpos[qpos_adr + 3 : qpos_adr + 7]
+
+
+def set_free_body(data: mjx.Data, qpos_adr: int, dof_adr: int, pos: jax.Array, yaw: jax.Array) -> mjx.Data:
+    """Places a free body upright at `pos` (3,) with `yaw`, at rest."""
+    qpos = data.qpos.at[qpos_adr : qpos_adr + 3].set(pos).at[qpos_adr + 3 : qpos_adr + 7].set(yaw_quat(yaw))
+    qvel = data.qvel.at[dof_adr : dof_adr + 6].set(0.0)
+    return data.replace(qpos=qpos, qvel=qvel)
+
+
+def uniform(key: jax.Array, low, high) -> jax.Array:
+    """Uniform float32 draw in [low, high] (broadcast shapes)."""
+    low, high = jnp.asarray(low, jnp.float32), jnp.asarray(high, jnp.float32)
+    return jax.random.uniform(key, jnp.broadcast_shapes(low.shape, high.shape), minval=low, maxval=high)
+
+
+def np_f32(x) -> np.ndarray:
+    return np.asarray(x, dtype=np.float32)

@@ -1,0 +1,38 @@
+<mujoco model="push">
+  <compiler angle="radian" autolimits="true"/>
+  <!-- Options are the defaults the env applies (timestep, iterations, ls_iterations are overridable
+       through a3_jax.envs.make); joint limits are off (nothing relies on them) and damping is explicit. -->
+  <option timestep="0.01" iterations="2" ls_iterations="4" solver="Newton" cone="pyramidal">
+    <flag eulerdamp="disable" limit="disable"/>
+  </option>
+  <size memory="1M"/>
+  <visual><global offwidth="640" offheight="480"/><quality shadowsize="2048"/></visual>
+  <!-- Nothing collides through contype/conaffinity; every contact is an explicit <pair> below. -->
+  <default><geom contype="0" conaffinity="0" condim="3" friction="1 0.005 0.0001"/></default>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.82 0.82 0.8" rgb2="0.74 0.74 0.72" width="256" height="256"/>
+    <material name="table" texture="grid" texrepeat="6 6"/>
+  </asset>
+  <worldbody>
+    <light pos="0 -0.3 1.2" dir="0 0.2 -1" diffuse="0.8 0.8 0.8"/>
+    <geom name="table" type="plane" size="0.4 0.4 0.01" material="table"/>
+    <include file="_gripper.xml"/>
+    <body name="block" pos="0.1 0 0.025">
+      <freejoint name="block"/>
+      <geom name="block" type="box" size="0.025 0.025 0.025" mass="0.2" rgba="0.2 0.4 0.85 1"/>
+    </body>
+    <body name="goal" mocap="true" pos="-0.1 0 0">
+      <geom name="goal" type="cylinder" size="0.025 0.0005" rgba="0.2 0.75 0.3 0.6"/>
+    </body>
+  </worldbody>
+  <contact>
+    <pair geom1="left_pad" geom2="block"/>
+    <pair geom1="right_pad" geom2="block"/>
+    <!-- low table friction so the block slides rather than tips when pushed -->
+    <pair geom1="block" geom2="table" friction="0.5 0.5 0.005 0.0001 0.0001"/>
+  </contact>
+  <actuator>
+    <position name="left_finger" joint="left_finger" kp="300" ctrlrange="0 0.045"/>
+    <position name="right_finger" joint="right_finger" kp="300" ctrlrange="0 0.045"/>
+  </actuator>
+</mujoco>
