@@ -29,7 +29,7 @@ def names() -> tuple[str, ...]:
     return tuple(_REGISTRY)
 
 
-def make(name: str, **overrides) -> ManipulationEnv:
+def make(name: str, /, **overrides) -> ManipulationEnv:
     """Returns the registered environment `name`, with configuration fields replaced by `overrides`.
 
     Args:

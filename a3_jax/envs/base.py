@@ -62,6 +62,8 @@ WORKSPACE_LOW = (-0.3, -0.3, PAD_HALF_HEIGHT + 0.001)
 WORKSPACE_HIGH = (0.3, 0.3, 0.3)
 YAW_LIMIT = float(np.pi)  # rad, |commanded yaw| is clamped to this
 
+_DISTURBED_FIELDS = ("qpos", "qvel", "mocap_pos", "mocap_quat")  # what `_disturb` may change
+
 
 @struct.dataclass
 class State:
@@ -303,7 +305,10 @@ class ManipulationEnv:
         return info
 
     def _disturb(self, data: mjx.Data, info: dict[str, jax.Array]) -> tuple[mjx.Data, dict[str, jax.Array]]:
-        """The dynamic variant's one-off displacement of the world (target, object or fixture)."""
+        """The dynamic variant's one-off displacement of the world (target, object or fixture).
+
+        May change only `_DISTURBED_FIELDS` of `data` and existing `info` entries.
+        """
         return data, info
 
     # --------------------------------------------------------------------------------- interface
@@ -358,7 +363,8 @@ class ManipulationEnv:
           action: (action_dim,) real, layout and units in the module docstring.
 
         Returns:
-          The next `State`; `state` itself if `state.done`.
+          The next `State`; `state` itself if `state.done`. Info entries the env does not know
+          (e.g. a wrapper's) are carried through unchanged.
         """
         action = jnp.asarray(action)
         if action.shape != (self.action_dim,):
@@ -374,12 +380,13 @@ class ManipulationEnv:
         action = jnp.where(finite, jnp.clip(action, -1.0, 1.0), 0.0)
 
         data, info = state.data, state.info
-        if self.dynamic:
-            hit = (info["step"] == info["disturb_step"]) & ~info["disturbed"]
-            moved_data, moved_info = self._disturb(data, info)
-            data = jax.tree_util.tree_map(lambda m, o: jnp.where(hit, m, o), moved_data, data)
-            info = jax.tree_util.tree_map(lambda m, o: jnp.where(hit, m, o), moved_info, info)
-            info = {**info, "disturbed": info["disturbed"] | hit}
+        # The dynamic variants' one-off displacement. Traced for every env (it never fires when
+        # info["disturb_step"] is -1), so a task and its dynamic variant share one step program.
+        hit = (info["step"] == info["disturb_step"]) & ~info["disturbed"]
+        moved, moved_info = self._disturb(data, info)
+        data = data.replace(**{f: jnp.where(hit, getattr(moved, f), getattr(data, f)) for f in _DISTURBED_FIELDS})
+        info = jax.tree_util.tree_map(lambda m, o: jnp.where(hit, m, o), moved_info, info)
+        info = {**info, "disturbed": info["disturbed"] | hit}
 
         hand0 = data.qpos[HAND_QPOS]
         low, high = jnp.asarray(WORKSPACE_LOW), jnp.asarray(WORKSPACE_HIGH)

@@ -19,8 +19,8 @@ Being state feedback, the experts react to the dynamic variants' displacements. 
 optional Gaussian action noise (`noise` > 0) for perturbed demonstrations; with `noise=0` it is unused.
 """
 
-import functools
-from typing import Callable, NamedTuple
+import dataclasses
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -309,28 +309,42 @@ def base_task(name: str) -> str:
     return name.removesuffix("_dynamic")
 
 
-def make(env, noise: float = 0.0) -> Expert:
+@dataclasses.dataclass(frozen=True)
+class ScriptedExpert:
+    """The scripted expert of one task: `expert(state, key) -> action`. Hashable (a static jit arg).
+
+    Attributes:
+      env: the (unwrapped) environment whose task it solves; gives the action layout and scales.
+      noise: std of Gaussian noise added to the continuous action entries (action units), then
+        clipped to [-1, 1]; 0 for clean demonstrations.
+    """
+
+    env: Any
+    noise: float = 0.0
+
+    def __post_init__(self):
+        if base_task(self.env.name) not in _EXPERTS:
+            raise ValueError(f"no expert for env {self.env.name!r}; experts exist for: {', '.join(sorted(_EXPERTS))}")
+        if not self.noise >= 0:
+            raise ValueError(f"expert noise must be >= 0, got {self.noise}")
+
+    def __call__(self, state: base.State, key: jax.Array) -> jax.Array:
+        """(unbatched state, PRNG key) -> (action_dim,) float32 action in [-1, 1]."""
+        action = _EXPERTS[base_task(self.env.name)](self.env, state, episode_mode(state))
+        if self.noise > 0:
+            eps = self.noise * jax.random.normal(key, action.shape)
+            action = jnp.clip(action + eps.at[-1].set(0.0), -1.0, 1.0)
+        return action
+
+
+def make(env, noise: float = 0.0) -> ScriptedExpert:
     """Returns the scripted expert of `env`'s task.
 
     Args:
       env: a registered environment or a wrapper around one (anything with `.unwrapped`).
-      noise: std of Gaussian noise added to the continuous action entries (action units), then
-        clipped to [-1, 1]; 0 for clean demonstrations.
+      noise: std of Gaussian action noise (action units); 0 for clean demonstrations.
 
     Returns:
-      `expert(state, key) -> (action_dim,) float32`, pure and jittable.
+      `expert(state, key) -> (action_dim,) float32`, pure, jittable and hashable.
     """
-    inner = getattr(env, "unwrapped", env)
-    task = base_task(inner.name)
-    if task not in _EXPERTS:
-        raise ValueError(f"no expert for env {inner.name!r}; experts exist for: {', '.join(sorted(_EXPERTS))}")
-    controller = functools.partial(_EXPERTS[task], inner)
-
-    def expert(state: base.State, key: jax.Array) -> jax.Array:
-        action = controller(state, episode_mode(state))
-        if noise > 0:
-            eps = noise * jax.random.normal(key, action.shape)
-            action = jnp.clip(action + eps.at[-1].set(0.0), -1.0, 1.0)
-        return action
-
-    return expert
+    return ScriptedExpert(getattr(env, "unwrapped", env), float(noise))

@@ -66,7 +66,7 @@ class PegInsert(base.ManipulationEnv):
     """Insert a square peg into a tight square hole (see module docstring)."""
 
     name: str = "peg_insert"
-    episode_length: int = 200
+    episode_length: int = 120
 
     XML: ClassVar[str] = "peg_insert.xml"
     OBS_DIM: ClassVar[int] = 26

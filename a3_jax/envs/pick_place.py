@@ -45,7 +45,7 @@ class PickPlace(base.ManipulationEnv):
     """Pick-and-place of one block onto a target region (see module docstring)."""
 
     name: str = "pick_place"
-    episode_length: int = 150
+    episode_length: int = 120
 
     XML: ClassVar[str] = "pick_place.xml"
     OBS_DIM: ClassVar[int] = 24

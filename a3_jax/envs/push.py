@@ -44,7 +44,7 @@ class Push(base.ManipulationEnv):
     """Push a block to a goal region (see module docstring)."""
 
     name: str = "push"
-    episode_length: int = 150
+    episode_length: int = 200
 
     XML: ClassVar[str] = "push.xml"
     OBS_DIM: ClassVar[int] = 22

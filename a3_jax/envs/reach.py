@@ -31,7 +31,7 @@ class Reach(base.ManipulationEnv):
     """Reach a random goal point (see module docstring)."""
 
     name: str = "reach"
-    episode_length: int = 60
+    episode_length: int = 50
 
     XML: ClassVar[str] = "reach.xml"
     OBS_DIM: ClassVar[int] = 10

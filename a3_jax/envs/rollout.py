@@ -1,5 +1,13 @@
-"""Batched episodes: `vmap` over episodes, `lax.scan` over the time limit, fixed shapes."""
+"""Batched episodes: `vmap` over episodes, `lax.scan` over the time limit, fixed shapes.
 
+`rollout(env, policy, keys)` is one pure function (jit it whole, or call it inside a larger jitted
+program). `run(env, policy, keys)` computes the same thing from the host with two compiled pieces,
+the batched reset and the batched episode scan; a task and its `_dynamic` variant then share the
+compiled scan (their step programs are identical; only their resets differ), which JAX's persistent
+compilation cache, where enabled, turns into one compilation instead of two.
+"""
+
+import functools
 from typing import Callable, NamedTuple
 
 import jax
@@ -11,13 +19,13 @@ Policy = Callable[[State, jax.Array], jax.Array]
 
 
 class Rollout(NamedTuple):
-    """A batch of episodes of fixed length T = env.episode_length.
+    """A batch of B episodes of fixed length T = env.episode_length.
 
     Attributes:
       obs: (B, T, obs_dim) float32, observation before each action.
       actions: (B, T, action_dim) float32, the policy's actions (as given, before the env sanitises).
-      valid: (B, T) bool, the episode was not yet done before this action (steps after the end
-        are computed by the absorbing env and must be ignored).
+      valid: (B, T) bool, the episode was not yet done before this action; steps after the end
+        are computed by the absorbing env and must be ignored.
       phase: (B, T) int32, `info["phase"]` of the state each action was taken in.
       success: (B,) bool, success at the end of the episode.
       length: (B,) int32, number of valid steps (actions until success or the time limit).
@@ -33,6 +41,27 @@ class Rollout(NamedTuple):
     final: State
 
 
+def reset_keys(keys: jax.Array) -> jax.Array:
+    """(B, 2) episode keys -> (B, 2) reset keys: `fold_in(key, 0)`."""
+    return jax.vmap(lambda k: jax.random.fold_in(k, 0))(keys)
+
+
+def _scan(env, policy: Policy, states: State, keys: jax.Array) -> Rollout:
+    """Steps B reset states to the time limit; policy keys are `split(fold_in(key, 1), T)`."""
+
+    def one(state, key):
+        def body(state, step_key):
+            action = policy(state, step_key)
+            out = (state.obs, action, ~state.done, state.info["phase"])
+            return env.step(state, action), out
+
+        step_keys = jax.random.split(jax.random.fold_in(key, 1), env.episode_length)
+        return jax.lax.scan(body, state, step_keys)
+
+    final, (obs, actions, valid, phase) = jax.vmap(one)(states, keys)
+    return Rollout(obs, actions, valid, phase, final.success, jnp.sum(valid, axis=1, dtype=jnp.int32), final)
+
+
 def rollout(env, policy: Policy, keys: jax.Array) -> Rollout:
     """Runs one episode per key, to the time limit, with `policy(state, key) -> action`.
 
@@ -40,35 +69,25 @@ def rollout(env, policy: Policy, keys: jax.Array) -> Rollout:
     `fold_in(keys[i], 1)`, so an episode depends on its own key only (not on the batch).
 
     Args:
-      env: an environment (`reset`, `step`, `episode_length`).
-      policy: pure function of a single (unbatched) state and a PRNG key.
+      env: an environment (`reset`, `step`, `episode_length`), hashable.
+      policy: pure function of a single (unbatched) state and a PRNG key, hashable.
       keys: (B, 2) uint32 raw PRNG keys.
 
     Returns:
-      A `Rollout` of B episodes. Jit it with `jax.jit(rollout, static_argnums=(0, 1))`.
+      A `Rollout` of B episodes.
     """
+    states = jax.vmap(env.reset)(reset_keys(keys))
+    return _scan(env, policy, states, keys)
 
-    def one(key):
-        state = env.reset(jax.random.fold_in(key, 0))
 
-        def body(carry, step_key):
-            state = carry
-            action = policy(state, step_key)
-            next_state = env.step(state, action)
-            out = (state.obs, action, ~state.done, state.info["phase"])
-            return next_state, out
+@functools.partial(jax.jit, static_argnums=0)
+def _reset_jit(env, keys):
+    return jax.vmap(env.reset)(reset_keys(keys))
 
-        step_keys = jax.random.split(jax.random.fold_in(key, 1), env.episode_length)
-        final, (obs, actions, valid, phase) = jax.lax.scan(body, state, step_keys)
-        return obs, actions, valid, phase, final
 
-    obs, actions, valid, phase, final = jax.vmap(one)(keys)
-    return Rollout(
-        obs=obs,
-        actions=actions,
-        valid=valid,
-        phase=phase,
-        success=final.success,
-        length=jnp.sum(valid, axis=1, dtype=jnp.int32),
-        final=final,
-    )
+_scan_jit = jax.jit(_scan, static_argnums=(0, 1))
+
+
+def run(env, policy: Policy, keys: jax.Array) -> Rollout:
+    """`rollout` from the host, as two compiled programs (batched reset, batched episode scan)."""
+    return _scan_jit(env, policy, _reset_jit(env, keys), keys)

@@ -51,7 +51,7 @@ class Stack(base.ManipulationEnv):
     """Stack block A on block B (see module docstring)."""
 
     name: str = "stack"
-    episode_length: int = 150
+    episode_length: int = 120
 
     XML: ClassVar[str] = "stack.xml"
     OBS_DIM: ClassVar[int] = 30

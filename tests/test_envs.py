@@ -1,0 +1,273 @@
+"""Tests of a3_jax.envs: registry, interface, shapes under jit and vmap, determinism, bad input.
+
+Every registered env is exercised through one shared batch of 64 scripted-expert episodes
+(`expert_rollout` in conftest.py, a compiled `vmap` + `lax.scan`); the per-step semantics
+(action scaling, workspace clamp, non-finite actions, absorbing `done`) are checked on `reach`,
+whose step compiles fastest, since they live in the shared base class.
+"""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from a3_jax import envs
+from a3_jax.envs import base, rollout
+
+ALL = envs.names()
+NOMINAL = envs.nominal_names()
+DYNAMIC = tuple(n for n in ALL if n.endswith("_dynamic"))
+
+
+# ------------------------------------------------------------------------------------------ registry
+def test_registry_lists_every_task_and_variant():
+    assert set(NOMINAL) == {"reach", "push", "pick_place", "stack", "peg_insert"}
+    assert set(DYNAMIC) == {n + "_dynamic" for n in NOMINAL if n != "reach"}
+    assert ALL[: len(NOMINAL)] == NOMINAL
+
+
+def test_unknown_name_lists_valid_names():
+    with pytest.raises(ValueError, match="unknown env 'pik_place'.*pick_place.*peg_insert_dynamic"):
+        envs.make("pik_place")
+
+
+def test_unknown_override_lists_valid_overrides():
+    with pytest.raises(ValueError, match=r"unknown override\(s\) \['horizon'\].*episode_length.*substeps"):
+        envs.make("push", horizon=3)
+
+
+@pytest.mark.parametrize("field", ["name", "dynamic"])
+def test_registry_fields_are_not_overridable(field):
+    with pytest.raises(ValueError, match="unknown override"):
+        envs.make("push", **{field: "x"})
+
+
+def test_override_applies_and_is_validated():
+    env = envs.make("pick_place", episode_length=77, substeps=3)
+    assert (env.episode_length, env.substeps, env.name) == (77, 3, "pick_place")
+    assert env.control_dt == pytest.approx(0.03)
+    assert envs.make("pick_place") == envs.make("pick_place")  # registry entry untouched
+    with pytest.raises(ValueError, match="episode_length"):
+        envs.make("pick_place", episode_length=0)
+    with pytest.raises(ValueError, match="disturb_window"):
+        envs.make("pick_place_dynamic", disturb_window=(30, 10))
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_attributes(name):
+    env = envs.make(name)
+    yaw = name.split("_dynamic")[0] in ("pick_place", "stack", "peg_insert")
+    assert env.name == name
+    assert env.action_dim == (5 if yaw else 4)
+    assert len(env.action_scale) == env.action_dim and env.action_scale[-1] == 1.0
+    assert env.action_scale[:3] == (env.xyz_scale,) * 3
+    assert env.gripper_dims == 1
+    assert env.control_dt == pytest.approx(env.substeps * env.timestep)
+    assert env.dynamic == name.endswith("_dynamic")
+    assert env.unwrapped is env
+    assert hash(env) == hash(envs.make(name))
+    assert env.mj_model.nu == 2 and env.mj_model.opt.timestep == env.timestep
+
+
+# ------------------------------------------------------------------------- shapes, dtypes, determinism
+def _check_state(state, env, batch=()):
+    def check(x, shape, dtype):
+        assert x.shape == batch + shape and x.dtype == dtype, (x.shape, x.dtype, shape, dtype)
+
+    check(state.obs, (env.obs_dim,), jnp.float32)
+    check(state.reward, (), jnp.float32)
+    check(state.done, (), jnp.bool_)
+    check(state.success, (), jnp.bool_)
+    info = state.info
+    check(info["step"], (), jnp.int32)
+    check(info["phase"], (), jnp.int32)
+    check(info["episode_key"], (2,), jnp.uint32)
+    check(info["nonfinite_action"], (), jnp.bool_)
+    check(info["goal"], (3,), jnp.float32)
+    check(info["disturb_step"], (), jnp.int32)
+    check(info["disturbed"], (), jnp.bool_)
+    for value in state.metrics.values():
+        check(value, (), jnp.float32)
+    check(state.data.qpos, (env.mj_model.nq,), jnp.float32)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_shapes_and_dtypes_under_jit(name):
+    env = envs.make(name)
+    state = jax.eval_shape(jax.jit(env.reset), jax.ShapeDtypeStruct((2,), jnp.uint32))
+    _check_state(state, env)
+    action = jax.ShapeDtypeStruct((env.action_dim,), jnp.float32)
+    _check_state(jax.eval_shape(jax.jit(env.step), state, action), env)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_shapes_and_dtypes_under_vmap(name, expert_rollout):
+    env, keys, result = expert_rollout(name)
+    batch, steps = keys.shape[0], env.episode_length
+    _check_state(result.final, env, (batch,))
+    assert result.obs.shape == (batch, steps, env.obs_dim) and result.obs.dtype == np.float32
+    assert result.actions.shape == (batch, steps, env.action_dim)
+    assert result.valid.shape == result.phase.shape == (batch, steps)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_same_key_same_episode_other_key_other_episode(name, expert_rollout):
+    env, keys, result = expert_rollout(name)
+    distinct = len(np.unique(keys, axis=0))
+    repeated = keys.shape[0] - distinct
+    assert distinct >= 64 and repeated >= 8
+    np.testing.assert_array_equal(keys[distinct:], keys[:repeated])
+    # a repeated key gives the same episode, wherever it sits in the batch
+    for array in (result.obs, result.actions, result.final.data.qpos, result.length):
+        np.testing.assert_array_equal(array[distinct:], array[:repeated])
+    # and the reset is reproducible across calls
+    again = jax.tree_util.tree_map(np.asarray, rollout._reset_jit(env, keys))
+    np.testing.assert_array_equal(again.obs, result.obs[:, 0])
+    # different keys: different initial states
+    assert len({tuple(np.round(o, 6)) for o in result.obs[:distinct, 0]}) == distinct
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_episodes_are_finite_and_absorbing(name, expert_rollout):
+    env, _, result = expert_rollout(name)
+    assert np.all(np.isfinite(result.obs)) and np.all(np.isfinite(result.final.data.qpos))
+    np.testing.assert_array_equal(result.final.info["step"], result.length)
+    for i, n in enumerate(result.length):
+        assert result.valid[i, :n].all() and not result.valid[i, n:].any()
+        # after the end, the observation is frozen at the final one
+        np.testing.assert_array_equal(result.obs[i, n:], np.broadcast_to(result.final.obs[i], result.obs[i, n:].shape))
+    # episodes end exactly on success or at the time limit
+    ended = result.length < env.episode_length
+    assert np.all(result.success[ended])
+    np.testing.assert_array_equal(result.final.reward, result.success.astype(np.float32))
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_phase_labels(name, expert_rollout):
+    _, _, result = expert_rollout(name)
+    phases = result.phase[result.valid]
+    assert set(np.unique(phases)) <= {0, 1}
+    if name == "reach":
+        assert not phases.any()
+    else:  # contact tasks alternate free-space motion and contact-critical phases
+        assert 0.05 < phases.mean() < 0.95
+        assert np.all(result.phase[:, 0] == 0)  # episodes start in free space
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_dynamic_variant_displaces_the_world_once(name, expert_rollout):
+    env, keys, result = expert_rollout(name)
+    start = jax.tree_util.tree_map(np.asarray, rollout._reset_jit(env, keys))
+    disturb = start.info["disturb_step"]
+    if not env.dynamic:
+        assert np.all(disturb == -1) and not result.final.info["disturbed"].any()
+        return
+    lo, hi = env.disturb_window
+    assert np.all((disturb >= lo) & (disturb <= hi))
+    reached = result.length > disturb
+    np.testing.assert_array_equal(result.final.info["disturbed"], reached)
+    assert reached.mean() > 0.5
+    moved = np.linalg.norm(result.final.info["goal"][:, :2] - start.info["goal"][:, :2], axis=1)
+    assert np.all(moved[reached] > 0.05)
+
+
+# ----------------------------------------------------------------------------------------- bad input
+@pytest.mark.parametrize("name", ALL)
+def test_wrong_action_shape_fails_at_trace_time(name):
+    env = envs.make(name)
+    state = jax.eval_shape(env.reset, jax.ShapeDtypeStruct((2,), jnp.uint32))
+    for shape in [(env.action_dim + 1,), (), (1, env.action_dim)]:
+        with pytest.raises(ValueError, match=rf"expects an action of shape \({env.action_dim},\)"):
+            jax.eval_shape(env.step, state, jax.ShapeDtypeStruct(shape, jnp.float32))
+
+
+def test_bad_inputs_rejected():
+    env = envs.make("reach")
+    state = jax.eval_shape(env.reset, jax.ShapeDtypeStruct((2,), jnp.uint32))
+    with pytest.raises(TypeError, match="real action"):
+        jax.eval_shape(env.step, state, jax.ShapeDtypeStruct((4,), jnp.bool_))
+    with pytest.raises(ValueError, match="raw \\(2,\\) uint32 PRNG key"):
+        env.reset(jnp.zeros(3, jnp.uint32))
+    with pytest.raises(ValueError, match="raw \\(2,\\) uint32 PRNG key"):
+        env.reset(jax.random.key(0))
+
+
+# ------------------------------------------------------------------- per-step semantics (on reach)
+@pytest.fixture(scope="module")
+def reach():
+    env = envs.make("reach")
+    return env, jax.jit(env.reset), jax.jit(env.step)
+
+
+def test_delta_action_moves_end_effector_linearly(reach):
+    env, reset, step = reach
+    state = reset(jax.random.PRNGKey(5))
+    action = jnp.array([0.5, -0.25, 0.75, -1.0])
+    ee0 = np.asarray(base.hand_pos(state.data))
+    path = [ee0]
+    for _ in range(3):
+        state = step(state, action)
+        path.append(np.asarray(base.hand_pos(state.data)))
+    np.testing.assert_allclose(np.diff(path, axis=0), np.tile(np.asarray(action[:3]) * env.xyz_scale, (3, 1)), atol=1e-6)
+    # A3's integrator: cumsum(action * action_scale) over continuous dims is the induced path
+    np.testing.assert_allclose(path[-1] - ee0, 3 * np.asarray(action[:3]) * env.xyz_scale, atol=1e-6)
+
+
+def test_actions_are_clipped_and_workspace_clamped(reach):
+    env, reset, step = reach
+    state = reset(jax.random.PRNGKey(6))
+    ee0 = np.asarray(base.hand_pos(state.data))
+    state = step(state, jnp.array([7.0, 0.0, 0.0, 0.0]))
+    np.testing.assert_allclose(np.asarray(base.hand_pos(state.data)) - ee0, [env.xyz_scale, 0, 0], atol=1e-6)
+    for _ in range(25):
+        state = step(state, jnp.array([0.0, 0.0, -1.0, 0.0]))
+    assert float(base.hand_pos(state.data)[2]) == pytest.approx(base.WORKSPACE_LOW[2])
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_nonfinite_action_is_flagged_and_held(reach, bad):
+    env, reset, step = reach
+    state = step(reset(jax.random.PRNGKey(7)), jnp.array([0.3, 0.1, 0.0, 1.0]))  # fingers closing
+    held = step(state, jnp.array([0.2, bad, 0.1, -1.0]))
+    assert bool(held.info["nonfinite_action"])
+    np.testing.assert_array_equal(base.hand_pos(held.data), base.hand_pos(state.data))
+    np.testing.assert_array_equal(held.data.ctrl, state.data.ctrl)  # previous gripper command kept
+    for leaf in jax.tree_util.tree_leaves(held):
+        if jnp.issubdtype(leaf.dtype, jnp.floating):
+            assert np.all(np.isfinite(leaf))
+    assert int(held.info["step"]) == int(state.info["step"]) + 1
+    after = step(held, jnp.array([0.2, 0.0, 0.0, -1.0]))
+    assert not bool(after.info["nonfinite_action"])
+
+
+def test_done_state_is_absorbing(reach):
+    env, reset, step = reach
+    state = reset(jax.random.PRNGKey(8))
+    done = state.replace(done=jnp.array(True))
+    after = step(done, jnp.array([1.0, 1.0, 1.0, 1.0]))
+    for a, b in zip(jax.tree_util.tree_leaves(after), jax.tree_util.tree_leaves(done)):
+        np.testing.assert_array_equal(a, b)
+    # and harmless with garbage actions
+    after = step(done, jnp.full(4, jnp.nan))
+    assert np.all(np.isfinite(after.obs))
+
+
+def test_time_limit_ends_episode(reach):
+    env, reset, step = reach
+    state = reset(jax.random.PRNGKey(9))
+    for _ in range(env.episode_length):
+        assert not bool(state.done)
+        state = step(state, jnp.zeros(4))
+    assert bool(state.done) and not bool(state.success)
+    assert int(state.info["step"]) == env.episode_length
+
+
+def test_cpu_model_is_the_same_scene(reach):
+    env, reset, _ = reach
+    for name in NOMINAL:
+        task = envs.make(name)
+        model = task.mj_model
+        assert model.nq == task.mjx_model.nq and model.npair == task.mjx_model.npair
+    assert dataclasses.replace(env, timestep=0.005).mj_model.opt.timestep == 0.005
