@@ -271,3 +271,31 @@ def test_cpu_model_is_the_same_scene(reach):
         model = task.mj_model
         assert model.nq == task.mjx_model.nq and model.npair == task.mjx_model.npair
     assert dataclasses.replace(env, timestep=0.005).mj_model.opt.timestep == 0.005
+
+
+def test_cpu_mujoco_reference_steps_the_same_physics(reach):
+    """The throughput benchmark's plain-MuJoCo loop reproduces the MJX control step (reach: no contacts)."""
+    import mujoco
+
+    from a3_jax.envs import render, throughput
+
+    env, reset, step = reach
+    state = reset(jax.random.PRNGKey(10))
+    data = render.to_mj_data(env, state)
+    actions = np.random.default_rng(0).uniform(-1, 1, (8, 4)).astype(np.float32)
+    for action in actions:
+        state = step(state, jnp.asarray(action))
+        throughput.cpu_step(env, env.mj_model, data, action)
+        np.testing.assert_allclose(data.qpos, np.asarray(state.data.qpos), atol=1e-4)
+    assert isinstance(data, mujoco.MjData)
+
+
+def test_throughput_measures(reach):
+    from a3_jax.envs import throughput
+
+    env = reach[0]
+    mjx = throughput.mjx_throughput(env, batch_size=2, steps=2, repeats=1)
+    assert mjx["steps_per_s"] > 0 and mjx["physics_steps_per_s"] == pytest.approx(mjx["steps_per_s"] * env.substeps)
+    cpu = throughput.cpu_mujoco_throughput(env, steps=5)
+    assert cpu["steps_per_s"] > 0
+    assert throughput.batch_sizes_up_to(32768)[-1] == 32768 and throughput.batch_sizes_up_to(5) == [1, 2, 4]

@@ -85,7 +85,9 @@ class State:
         "goal": (3,) float32, where the task wants the end effector / object (m, world frame);
         "disturb_step": () int32, step at which the dynamic variant displaces the world (-1: never);
         "disturbed": () bool, the displacement has happened;
-        plus task-specific entries documented in each task module.
+        "disturb_key": (2,) uint32, the key the displacement is drawn from;
+        plus task-specific entries documented in each task module, and a wrapper's entries
+        (`a3_jax.envs.perturb`), which `step` carries through.
       metrics: dict of () float32 diagnostics (task-specific, e.g. object-to-goal distance).
     """
 
@@ -477,6 +479,3 @@ def uniform(key: jax.Array, low, high) -> jax.Array:
     low, high = jnp.asarray(low, jnp.float32), jnp.asarray(high, jnp.float32)
     return jax.random.uniform(key, jnp.broadcast_shapes(low.shape, high.shape), minval=low, maxval=high)
 
-
-def np_f32(x) -> np.ndarray:
-    return np.asarray(x, dtype=np.float32)

@@ -91,3 +91,40 @@ _scan_jit = jax.jit(_scan, static_argnums=(0, 1))
 def run(env, policy: Policy, keys: jax.Array) -> Rollout:
     """`rollout` from the host, as two compiled programs (batched reset, batched episode scan)."""
     return _scan_jit(env, policy, _reset_jit(env, keys), keys)
+
+
+def evaluate(env, policy: Policy, num_episodes: int, key: jax.Array, chunk_size: int = 4096) -> dict:
+    """Success rate and episode lengths of `policy` on `num_episodes` episodes (host loop over chunks).
+
+    Episode i uses the key `fold_in(key, i)`; the last chunk is padded to `chunk_size` (one compile)
+    and the padding discarded.
+
+    Returns:
+      {"episodes", "success_rate", "mean_length", "p95_length", "max_length", "mean_length_success",
+       "seconds" (wall time, compile included)}; lengths in control steps.
+    """
+    import math
+    import time
+
+    import numpy as np
+
+    batch = min(chunk_size, num_episodes)
+    success, length = [], []
+    start = time.perf_counter()
+    for c in range(math.ceil(num_episodes / batch)):
+        first = c * batch
+        count = min(batch, num_episodes - first)
+        keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(first, first + batch, dtype=jnp.uint32))
+        result = run(env, policy, keys)
+        success.append(np.asarray(result.success)[:count])
+        length.append(np.asarray(result.length)[:count])
+    success, length = np.concatenate(success), np.concatenate(length)
+    return {
+        "episodes": int(num_episodes),
+        "success_rate": float(success.mean()),
+        "mean_length": float(length.mean()),
+        "p95_length": float(np.percentile(length, 95)),
+        "max_length": int(length.max()),
+        "mean_length_success": float(length[success].mean()) if success.any() else None,
+        "seconds": time.perf_counter() - start,
+    }

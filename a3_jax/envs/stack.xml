@@ -10,6 +10,7 @@
   <!-- Nothing collides through contype/conaffinity; every contact is an explicit <pair> below. -->
   <default><geom contype="0" conaffinity="0" condim="3" friction="1 0.005 0.0001"/></default>
   <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.92 0.93 0.96" rgb2="0.62 0.66 0.72" width="64" height="64"/>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.82 0.82 0.8" rgb2="0.74 0.74 0.72" width="256" height="256"/>
     <material name="table" texture="grid" texrepeat="6 6"/>
   </asset>

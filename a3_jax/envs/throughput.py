@@ -1,0 +1,135 @@
+"""Environment throughput: batched MJX control steps per second, and plain CPU MuJoCo for comparison.
+
+`mjx_throughput` times `jit(scan(vmap(env.step)))` over `steps` control steps (uniform random actions)
+after a warm-up call, `block_until_ready`, median of `repeats`. `cpu_mujoco_throughput` runs the same
+scene and options with `mujoco.mj_step` in a Python loop, prescribing the hand exactly as
+`ManipulationEnv._simulate` does (same substeps), one environment at a time.
+"""
+
+import statistics
+import time
+
+import jax
+import mujoco
+import numpy as np
+
+from a3_jax.envs import base
+
+
+def mjx_throughput(env, batch_size: int, steps: int = 20, repeats: int = 5, seed: int = 0) -> dict:
+    """Times `steps` batched control steps of `env` on the default device.
+
+    Args:
+      env: an environment.
+      batch_size: number of parallel environments.
+      steps: control steps per timed call (one `lax.scan`).
+      repeats: timed calls; the median is reported.
+      seed: PRNG seed of the initial states and actions.
+
+    Returns:
+      {"batch_size", "steps", "compile_s" (first call, compile included), "median_s", "min_s",
+       "steps_per_s" (control steps), "physics_steps_per_s"}.
+    """
+    key = jax.random.PRNGKey(seed)
+    keys = jax.random.split(key, batch_size)
+    states = jax.jit(jax.vmap(env.reset))(keys)
+
+    @jax.jit
+    def run(states, key):
+        def body(states, k):
+            actions = jax.random.uniform(k, (batch_size, env.action_dim), minval=-1.0, maxval=1.0)
+            return jax.vmap(env.step)(states, actions), None
+
+        states, _ = jax.lax.scan(body, states, jax.random.split(key, steps))
+        return states
+
+    start = time.perf_counter()
+    jax.block_until_ready(run(states, key))
+    compile_s = time.perf_counter() - start
+    times = []
+    for r in range(repeats):
+        k = jax.random.fold_in(key, r + 1)
+        start = time.perf_counter()
+        jax.block_until_ready(run(states, k))
+        times.append(time.perf_counter() - start)
+    median = statistics.median(times)
+    rate = batch_size * steps / median
+    return {
+        "batch_size": batch_size,
+        "steps": steps,
+        "compile_s": compile_s,
+        "median_s": median,
+        "min_s": min(times),
+        "steps_per_s": rate,
+        "physics_steps_per_s": rate * env.substeps,
+    }
+
+
+def cpu_step(env, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray) -> None:
+    """One control step of `env` in plain MuJoCo (in place), the same as `ManipulationEnv.step`'s physics."""
+    action = np.clip(np.nan_to_num(action, nan=0.0), -1.0, 1.0)
+    hand0 = data.qpos[base.HAND_QPOS].copy()
+    hand1 = hand0.copy()
+    hand1[:3] = np.clip(hand0[:3] + action[:3] * env.xyz_scale, base.WORKSPACE_LOW, base.WORKSPACE_HIGH)
+    if env.USE_YAW:
+        hand1[3] = np.clip(hand0[3] + action[3] * env.yaw_scale, -base.YAW_LIMIT, base.YAW_LIMIT)
+    data.ctrl[:] = base.FINGER_CLOSED if action[-1] > 0 else base.FINGER_OPEN
+    velocity = (hand1 - hand0) / env.control_dt
+    for i in range(env.substeps):
+        data.qpos[base.HAND_QPOS] = hand0 + (i / env.substeps) * (hand1 - hand0)
+        data.qvel[base.HAND_QPOS] = velocity
+        mujoco.mj_step(model, data)
+    data.qpos[base.HAND_QPOS] = hand1
+    data.qvel[base.HAND_QPOS] = velocity
+
+
+def cpu_mujoco_throughput(env, steps: int = 500, seed: int = 0) -> dict:
+    """Times `steps` control steps of one environment with `mujoco.mj_step` in a Python loop.
+
+    The initial state is `env.reset(PRNGKey(seed))`'s; actions are uniform random.
+
+    Returns:
+      {"steps", "seconds", "steps_per_s" (control steps), "physics_steps_per_s"}.
+    """
+    model = env.mj_model
+    data = mujoco.MjData(model)
+    state = jax.jit(env.reset)(jax.random.PRNGKey(seed))
+    data.qpos[:] = np.asarray(state.data.qpos)
+    data.qvel[:] = np.asarray(state.data.qvel)
+    data.ctrl[:] = np.asarray(state.data.ctrl)
+    if model.nmocap:
+        data.mocap_pos[:] = np.asarray(state.data.mocap_pos)
+        data.mocap_quat[:] = np.asarray(state.data.mocap_quat)
+    mujoco.mj_forward(model, data)
+    actions = np.random.default_rng(seed).uniform(-1.0, 1.0, (steps, env.action_dim))
+    cpu_step(env, model, data, actions[0])  # warm-up
+    start = time.perf_counter()
+    for action in actions:
+        cpu_step(env, model, data, action)
+    seconds = time.perf_counter() - start
+    return {
+        "steps": steps,
+        "seconds": seconds,
+        "steps_per_s": steps / seconds,
+        "physics_steps_per_s": steps * env.substeps / seconds,
+    }
+
+
+def device_description() -> dict:
+    """The default JAX device and the software versions, for results files."""
+    device = jax.devices()[0]
+    return {
+        "platform": device.platform,
+        "device_kind": device.device_kind,
+        "device_count": jax.device_count(),
+        "jax_version": jax.__version__,
+        "mujoco_version": mujoco.__version__,
+    }
+
+
+def batch_sizes_up_to(limit: int) -> list[int]:
+    """[1, 2, 4, ..., <= limit]."""
+    return [2**i for i in range(int(np.log2(limit)) + 1)]
+
+
+__all__ = ["batch_sizes_up_to", "cpu_mujoco_throughput", "cpu_step", "device_description", "mjx_throughput"]

@@ -1,0 +1,66 @@
+"""Env control steps per second, batched MJX on the current device vs plain CPU MuJoCo.
+
+    python benchmarks/env_throughput.py --out benchmarks/results/env_throughput.json \
+        [--tasks pick_place ...] [--batch-sizes 1 2 4 ... 32768] [--steps 20]
+
+For every task and batch size: `jit(scan(vmap(step)))` over --steps control steps, warm-up, then the
+median of --repeats timed calls (`a3_jax.envs.throughput.mjx_throughput`); in the same run, plain
+MuJoCo (`mujoco.mj_step` in a Python loop, same scene and substeps) on one environment. The results
+file is rewritten after every measurement, so a run cut short keeps what it measured.
+"""
+
+import argparse
+import json
+import os
+import time
+
+import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+import jax
+
+from a3_jax import envs
+from a3_jax.envs import throughput
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", default="benchmarks/results/env_throughput.json")
+    parser.add_argument("--tasks", nargs="+", default=list(envs.nominal_names()), choices=envs.names(), metavar="TASK",
+                        help="default: the nominal tasks (a dynamic variant steps the same physics)")
+    parser.add_argument("--batch-sizes", nargs="+", type=int, default=None,
+                        help="default: powers of 2 up to 32768 on an accelerator, up to 256 on CPU")
+    parser.add_argument("--steps", type=int, default=20, help="control steps per timed call")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--cpu-steps", type=int, default=500, help="control steps of the CPU MuJoCo loop (0: skip)")
+    args = parser.parse_args()
+
+    device = throughput.device_description()
+    sizes = args.batch_sizes or throughput.batch_sizes_up_to(256 if device["platform"] == "cpu" else 32768)
+    results = {**device, "xla_flags": os.environ.get("XLA_FLAGS", ""), "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+               "steps": args.steps, "repeats": args.repeats, "mjx": {}, "cpu_mujoco": {}, "best": {}}
+
+    def write():
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        with open(args.out, "w") as f:
+            json.dump(results, f, indent=1)
+
+    for name in args.tasks:
+        env = envs.make(name)
+        results["mjx"][name] = []
+        if args.cpu_steps:
+            cpu = throughput.cpu_mujoco_throughput(env, args.cpu_steps)
+            results["cpu_mujoco"][name] = cpu
+            print(f"{name:12s} CPU MuJoCo        {cpu['steps_per_s']:12.0f} steps/s", flush=True)
+        for batch in sizes:
+            r = throughput.mjx_throughput(env, batch, args.steps, args.repeats)
+            results["mjx"][name].append(r)
+            best = max(results["mjx"][name], key=lambda x: x["steps_per_s"])
+            results["best"][name] = {"batch_size": best["batch_size"], "steps_per_s": best["steps_per_s"],
+                                     "physics_steps_per_s": best["physics_steps_per_s"]}
+            print(f"{name:12s} MJX batch {batch:6d}  {r['steps_per_s']:12.0f} steps/s  "
+                  f"(compile {r['compile_s']:.1f} s, median {r['median_s'] * 1e3:.2f} ms)", flush=True)
+            write()
+        write()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,42 @@
+"""Scripted-expert success rate per task: `python benchmarks/experts.py --out benchmarks/results/experts.json`.
+
+Runs every registered task's expert on N episodes (default 4096, one batch on a GPU) and writes the
+success rate and episode lengths with the device and versions. Logic: `a3_jax.envs.rollout.evaluate`.
+"""
+
+import argparse
+import json
+import os
+import time
+
+import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+import jax
+
+from a3_jax import envs
+from a3_jax.envs import experts, rollout, throughput
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", default="benchmarks/results/experts.json")
+    parser.add_argument("--episodes", type=int, default=4096, help="episodes per task (default 4096)")
+    parser.add_argument("--chunk-size", type=int, default=4096, help="episodes per compiled batch")
+    parser.add_argument("--tasks", nargs="+", default=list(envs.names()), choices=envs.names(), metavar="TASK")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+
+    results = {**throughput.device_description(), "episodes": args.episodes, "seed": args.seed,
+               "xla_flags": os.environ.get("XLA_FLAGS", ""), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "tasks": {}}
+    for name in args.tasks:
+        env = envs.make(name)
+        stats = rollout.evaluate(env, experts.make(env), args.episodes, jax.random.PRNGKey(args.seed), args.chunk_size)
+        results["tasks"][name] = {**stats, "episode_limit": env.episode_length}
+        print(f"{name:20s} success {stats['success_rate']:.4f}  mean length {stats['mean_length']:.1f}  "
+              f"({stats['seconds']:.1f} s)", flush=True)
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        with open(args.out, "w") as f:  # rewritten after every task, so a cut-off run keeps its results
+            json.dump(results, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
