@@ -318,16 +318,18 @@ class ManipulationEnv:
         """Starts an episode.
 
         Args:
-          key: (2,) uint32 raw PRNG key (`jax.random.PRNGKey(seed)`); the same key gives the same
-            episode.
+          key: a PRNG key: raw (2,) uint32 (`jax.random.PRNGKey(seed)`) or typed
+            (`jax.random.key(seed)`, used as its raw key data); the same key gives the same episode.
 
         Returns:
           The initial `State` (`info["step"] == 0`, not done).
         """
+        if jax.dtypes.issubdtype(jnp.asarray(key).dtype, jax.dtypes.prng_key):
+            key = jax.random.key_data(key)
         key = jnp.asarray(key)
         if key.shape != (2,) or key.dtype != jnp.uint32:
             raise ValueError(
-                f"{self.name}.reset expects a raw (2,) uint32 PRNG key (jax.random.PRNGKey), "
+                f"{self.name}.reset expects a PRNG key (raw (2,) uint32 or a typed key), "
                 f"got shape {key.shape} dtype {key.dtype}"
             )
         k_init, k_episode, k_step, k_dist = jax.random.split(key, 4)

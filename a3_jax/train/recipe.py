@@ -55,16 +55,6 @@ def make_config(model_preset: str = "small", *, steps: int | None = None,
                        **periods, **overrides).validate()
 
 
-def _expert(envs: Any, env: Any, task: str) -> Any:
-    """The scripted expert of a suite task (the suite names it `make_expert`, `expert` or env.expert)."""
-    for factory in (getattr(envs, "make_expert", None), getattr(envs, "expert", None)):
-        if callable(factory):
-            return factory(task)
-    if getattr(env, "expert", None) is not None:
-        return env.expert
-    raise RuntimeError(f"a3_jax.envs offers no scripted expert for {task!r}; pass --data")
-
-
 def collect_demos(task: str, num_episodes: int, seed: int, out: Any = None) -> Demos:
     """Demonstrations of `task` by the suite's scripted expert (`a3_jax.data.collect`).
 
@@ -74,13 +64,11 @@ def collect_demos(task: str, num_episodes: int, seed: int, out: Any = None) -> D
       seed: seed of the rollouts' key.
       out: directory to save the dataset in (`a3_jax.dataset/1` format), or None.
     """
-    try:
-        from a3_jax import data, envs
-    except ImportError as error:
-        raise RuntimeError("collecting demonstrations needs a3_jax.envs and a3_jax.data, which this "
-                           "installation lacks; pass dataset directories with --data") from error
+    from a3_jax import data, envs
+    from a3_jax.envs import experts
+
     env = envs.make(task)
-    dataset = data.collect(env, _expert(envs, env, task), num_episodes, jax.random.key(seed),
+    dataset = data.collect(env, experts.make(env), num_episodes, jax.random.key(seed),
                            out=out)
     demos = as_demos(dataset)
     if out is not None and not (pathlib.Path(out) / "episodes.npz").exists():
@@ -168,17 +156,7 @@ def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = N
 
 
 def suite_tasks() -> list[str]:
-    """The task names of the MJX suite (`a3_jax.envs`), for training every bundled policy."""
-    try:
-        from a3_jax import envs
-    except ImportError as error:
-        raise RuntimeError("a3_jax.envs is not installed; name the tasks explicitly") from error
-    for name in ("names", "tasks", "list_tasks"):
-        fn = getattr(envs, name, None)
-        if callable(fn):
-            return list(fn())
-    for name in ("TASKS", "REGISTRY", "registry"):
-        table = getattr(envs, name, None)
-        if table:
-            return list(table)
-    raise RuntimeError("a3_jax.envs does not list its tasks; name them explicitly")
+    """The nominal tasks of the MJX suite; their dynamic variants are served by the same policies."""
+    from a3_jax import envs
+
+    return list(envs.nominal_names())
