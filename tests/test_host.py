@@ -67,3 +67,22 @@ def test_host_runner_equals_jitted_harness_on_a_jax_env():
     host = run_host(JaxVectorEnv(env, key, 6), strategy, None, key, env.episode_length)
     for name, a, b in zip(jitted.stats._fields, jitted.stats, host):
         np.testing.assert_array_equal(np.asarray(a), b, err_msg=name)
+
+
+def test_host_runner_equals_jitted_harness_on_an_mjx_task():
+    """An MJX task behind the gymnasium API, a randomly initialised action expert, A³: the host
+    loop and the jitted harness make the same decisions and reach the same outcomes."""
+    from a3_jax import envs, models
+    from a3_jax.eval.tasks import TaskObserver
+
+    env = envs.make("reach", episode_length=12)
+    config = models.preset("tiny", action_dim=env.action_dim, obs_dim=env.obs_dim, num_tasks=1)
+    policy = models.make_policy(config)
+    params = models.init_params(config, jax.random.key(0))
+    strategy = strategies.A3(policy, A3Config(num_samples=2, num_steps=2, verify_steps=1))
+    observe, key = TaskObserver(0), jax.random.key(4)
+    jitted = rollout(env, strategy, params, key, 3, observe=observe)
+    host = run_host(JaxVectorEnv(env, key, 3), strategy, params, key, env.episode_length, observe=observe)
+    for name, a, b in zip(jitted.stats._fields, jitted.stats, host):
+        np.testing.assert_array_equal(np.asarray(a), b, err_msg=name)
+    assert int(jitted.stats.decisions.sum()) > 3
