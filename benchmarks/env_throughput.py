@@ -15,7 +15,6 @@ import os
 import time
 
 import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
-import jax
 
 from a3_jax import envs
 from a3_jax.envs import throughput

@@ -13,7 +13,7 @@ so demonstrations of one episode are consistent while the modes differ across ep
     fades near the goal), and the transit height differs,
   - grasp yaw: which pair of opposite block faces is grasped (0, +90 or -90 degrees),
   - grasp height offset,
-  - push: whether the pusher goes around the block over the top or at table height, and from which side.
+  - push route: straight to the goal, or in two legs (x first or y first).
 
 Being state feedback, the experts react to the dynamic variants' displacements. `key` adds
 optional Gaussian action noise (`noise` > 0) for perturbed demonstrations; with `noise=0` it is unused.
@@ -25,7 +25,7 @@ from typing import Any, Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from a3_jax.envs import base, peg_insert, pick_place, push, stack
+from a3_jax.envs import base, geometry, peg_insert, pick_place, push, stack
 
 Expert = Callable[[base.State, jax.Array], jax.Array]
 
@@ -40,7 +40,7 @@ class Mode(NamedTuple):
     transit: jax.Array  # transit height above the table, m
     grasp_turn: jax.Array  # extra grasp yaw, multiple of pi/2: -1, 0 or +1
     grasp_dz: jax.Array  # grasp height offset, m
-    side: jax.Array  # push: -1 / +1 go around on this side, 0 over the top
+    side: jax.Array  # push route: 0 straight, -1 x leg first, +1 y leg first (reach: gripper state)
 
 
 ARC = 0.8  # lateral component of the path direction, relative to the goal direction
@@ -103,8 +103,8 @@ class _Grasp(NamedTuple):
     place_yaw: jax.Array  # () end-effector yaw to hold while carrying / placing, rad
     place_xy_tol: float  # m, how well aligned before descending
     lift: float  # m, height of the object's bottom above the table before moving sideways
-    place_yaw_err: jax.Array = jnp.zeros(())  # rad, object-yaw misalignment at the place target
-    place_yaw_tol: float = jnp.inf  # rad, required alignment before descending
+    place_yaw_err: jax.Array | float = 0.0  # rad, object-yaw misalignment at the place target
+    place_yaw_tol: float = float("inf")  # rad, required alignment before descending
 
 
 def _grasp_carry_place(env, state: base.State, mode: Mode, obj: _Grasp, release: bool) -> jax.Array:
@@ -157,8 +157,7 @@ def _grasp_carry_place(env, state: base.State, mode: Mode, obj: _Grasp, release:
     place_height = obj.pos[2] - obj.place[2]
     descend_speed = jnp.where(place_height > 0.03, fast, slow)
     carry = jnp.where(lifted, _toward(ee, over, fast, mode.arc), _toward(ee, lift_target, slow))
-    move_held = jnp.where(aligned & lifted | aligned & (place_height < 0.03),
-                          _toward(ee, down_target, descend_speed), carry)
+    move_held = jnp.where(aligned & (lifted | (place_height < 0.03)), _toward(ee, down_target, descend_speed), carry)
     placed = aligned & (jnp.abs(place_height) < 0.004)
     yaw_held = _yaw_step(env, yaw, obj.place_yaw, 0.5)
 
@@ -185,7 +184,7 @@ def _pick_place(env, state: base.State, mode: Mode) -> jax.Array:
     box, quat = base.free_body(state.data, pick_place.BOX_QPOS)
     obj = _Grasp(
         pos=box,
-        yaw=base.wrap_quarter(base.quat_yaw(quat)),
+        yaw=geometry.wrap_quarter(geometry.quat_yaw(quat)),
         half_width=pick_place.BOX_HALF,
         grasp_z=jnp.maximum(box[2] + mode.grasp_dz, base.WORKSPACE_LOW[2]),
         place=state.info["goal"],
@@ -200,7 +199,7 @@ def _stack(env, state: base.State, mode: Mode) -> jax.Array:
     a, quat = base.free_body(state.data, stack.A_QPOS)
     obj = _Grasp(
         pos=a,
-        yaw=base.wrap_quarter(base.quat_yaw(quat)),
+        yaw=geometry.wrap_quarter(geometry.quat_yaw(quat)),
         half_width=stack.BLOCK_HALF,
         grasp_z=jnp.maximum(a[2] + mode.grasp_dz, base.WORKSPACE_LOW[2]),
         place=stack.goal_of(state.data),
@@ -214,12 +213,12 @@ def _stack(env, state: base.State, mode: Mode) -> jax.Array:
 def _peg_insert(env, state: base.State, mode: Mode) -> jax.Array:
     data = state.data
     peg, quat = base.free_body(data, peg_insert.PEG_QPOS)
-    peg_yaw = base.quat_yaw(quat)
-    misalign = base.wrap_quarter(state.info["hole_yaw"] - peg_yaw)
+    peg_yaw = geometry.quat_yaw(quat)
+    misalign = geometry.wrap_quarter(state.info["hole_yaw"] - peg_yaw)
     top = peg[2] + peg_insert.PEG_HALF_Z
     obj = _Grasp(
         pos=peg,
-        yaw=base.wrap_quarter(peg_yaw),
+        yaw=geometry.wrap_quarter(peg_yaw),
         half_width=peg_insert.PEG_HALF,
         grasp_z=top - base.PAD_HALF_HEIGHT - 0.002 + mode.grasp_dz,
         place=state.info["goal"],
@@ -257,7 +256,7 @@ def _push(env, state: base.State, mode: Mode) -> jax.Array:
     remaining = jnp.linalg.norm(to_sub)
     u = to_sub / jnp.maximum(remaining, 1e-9)
     # support distances along u of the block (square, yawed) and of the pusher (two closed pads)
-    rel_yaw = jnp.arctan2(u[1], u[0]) - base.quat_yaw(quat)
+    rel_yaw = jnp.arctan2(u[1], u[0]) - geometry.quat_yaw(quat)
     block_support = push.BLOCK_HALF * (jnp.abs(jnp.cos(rel_yaw)) + jnp.abs(jnp.sin(rel_yaw)))
     pusher_support = base.PAD_HALF_LENGTH * jnp.abs(u[0]) + 2 * base.PAD_HALF_THICKNESS * jnp.abs(u[1])
     contact = block_support + pusher_support

@@ -35,7 +35,7 @@ from typing import ClassVar
 import jax
 import jax.numpy as jnp
 
-from a3_jax.envs import base
+from a3_jax.envs import base, geometry
 
 PEG_HALF = 0.012  # m, half side of the square section
 PEG_HALF_Z = 0.04  # m, half length
@@ -57,7 +57,7 @@ def peg_bottom(data) -> jax.Array:
 def _place_fixture(data, xy, yaw):
     return data.replace(
         mocap_pos=data.mocap_pos.at[0].set(jnp.append(xy, 0.0)),
-        mocap_quat=data.mocap_quat.at[0].set(base.yaw_quat(yaw)),
+        mocap_quat=data.mocap_quat.at[0].set(geometry.yaw_quat(yaw)),
     )
 
 
@@ -74,13 +74,13 @@ class PegInsert(base.ManipulationEnv):
 
     def _init(self, key, data):
         k_peg, k_hole, k_py, k_hy, k_hand, k_hyaw = jax.random.split(key, 6)
-        peg_xy = base.uniform(k_peg, *REGION)
-        hole_xy = base.sample_separated(k_hole, *REGION, peg_xy[None], MIN_SEPARATION)
+        peg_xy = geometry.uniform(k_peg, *REGION)
+        hole_xy = geometry.sample_separated(k_hole, *REGION, peg_xy[None], MIN_SEPARATION)
         quarter = jnp.pi / 4
-        hole_yaw = base.uniform(k_hy, -quarter, quarter)
-        hand = base.uniform(k_hand, (-0.12, -0.12, 0.14), (0.12, 0.12, 0.22))
-        data = base.set_hand(data, hand, base.uniform(k_hyaw, -0.3, 0.3))
-        data = base.set_free_body(data, PEG_QPOS, PEG_DOF, jnp.append(peg_xy, PEG_HALF_Z), base.uniform(k_py, -quarter, quarter))
+        hole_yaw = geometry.uniform(k_hy, -quarter, quarter)
+        hand = geometry.uniform(k_hand, (-0.12, -0.12, 0.14), (0.12, 0.12, 0.22))
+        data = base.set_hand(data, hand, geometry.uniform(k_hyaw, -0.3, 0.3))
+        data = base.set_free_body(data, PEG_QPOS, PEG_DOF, jnp.append(peg_xy, PEG_HALF_Z), geometry.uniform(k_py, -quarter, quarter))
         data = _place_fixture(data, hole_xy, hole_yaw)
         return data, {"goal": jnp.append(hole_xy, PEG_HALF_Z), "hole_yaw": hole_yaw}
 
@@ -91,7 +91,7 @@ class PegInsert(base.ManipulationEnv):
         hole = goal.at[2].set(0.0)
         return jnp.concatenate([
             ee, jnp.stack([jnp.cos(yaw), jnp.sin(yaw), base.finger_opening(data)]),
-            peg, base.quat_rot6(quat), hole, jnp.stack([jnp.cos(4 * hole_yaw), jnp.sin(4 * hole_yaw)]),
+            peg, geometry.quat_rot6(quat), hole, jnp.stack([jnp.cos(4 * hole_yaw), jnp.sin(4 * hole_yaw)]),
             peg - ee, goal - peg,
         ])
 
@@ -99,7 +99,7 @@ class PegInsert(base.ManipulationEnv):
         peg, quat = base.free_body(data, PEG_QPOS)
         inserted = peg_bottom(data) < SUCCESS_DEPTH
         centred = jnp.linalg.norm(peg[:2] - info["goal"][:2]) < SUCCESS_XY
-        return inserted & centred & (base.quat_up_z(quat) > 0.95)
+        return inserted & centred & (geometry.quat_up_z(quat) > 0.95)
 
     def _phase(self, data, info):
         ee = base.hand_pos(data)
@@ -118,7 +118,7 @@ class PegInsert(base.ManipulationEnv):
         peg, _ = base.free_body(data, PEG_QPOS)
         k_xy, k_yaw = jax.random.split(info["disturb_key"])
         old = info["goal"][:2]
-        xy = base.sample_separated(k_xy, *REGION, jnp.stack([peg[:2], old]), jnp.array([0.12, 0.08]))
-        yaw = base.uniform(k_yaw, -jnp.pi / 4, jnp.pi / 4)
+        xy = geometry.sample_separated(k_xy, *REGION, jnp.stack([peg[:2], old]), jnp.array([0.12, 0.08]))
+        yaw = geometry.uniform(k_yaw, -jnp.pi / 4, jnp.pi / 4)
         data = _place_fixture(data, xy, yaw)
         return data, {**info, "goal": jnp.append(xy, PEG_HALF_Z), "hole_yaw": yaw}

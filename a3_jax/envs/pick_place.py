@@ -29,7 +29,7 @@ from typing import ClassVar
 import jax
 import jax.numpy as jnp
 
-from a3_jax.envs import base
+from a3_jax.envs import base, geometry
 
 BOX_HALF = 0.02  # m
 BOX_QPOS = 6  # qpos address of the block's free joint
@@ -53,11 +53,11 @@ class PickPlace(base.ManipulationEnv):
 
     def _init(self, key, data):
         k_box, k_yaw, k_goal, k_hand, k_hyaw = jax.random.split(key, 5)
-        box_xy = base.uniform(k_box, REGION_LOW, REGION_HIGH)
-        goal_xy = base.sample_separated(k_goal, REGION_LOW, REGION_HIGH, box_xy[None], MIN_SEPARATION)
-        hand = base.uniform(k_hand, (-0.12, -0.12, 0.12), (0.12, 0.12, 0.22))
-        data = base.set_hand(data, hand, base.uniform(k_hyaw, -0.3, 0.3))
-        box_yaw = base.uniform(k_yaw, -jnp.pi / 4, jnp.pi / 4)
+        box_xy = geometry.uniform(k_box, REGION_LOW, REGION_HIGH)
+        goal_xy = geometry.sample_separated(k_goal, REGION_LOW, REGION_HIGH, box_xy[None], MIN_SEPARATION)
+        hand = geometry.uniform(k_hand, (-0.12, -0.12, 0.12), (0.12, 0.12, 0.22))
+        data = base.set_hand(data, hand, geometry.uniform(k_hyaw, -0.3, 0.3))
+        box_yaw = geometry.uniform(k_yaw, -jnp.pi / 4, jnp.pi / 4)
         data = base.set_free_body(data, BOX_QPOS, BOX_DOF, jnp.append(box_xy, BOX_HALF), box_yaw)
         goal = jnp.append(goal_xy, BOX_HALF)
         data = data.replace(mocap_pos=data.mocap_pos.at[0].set(goal.at[2].set(0.0)))
@@ -69,14 +69,14 @@ class PickPlace(base.ManipulationEnv):
         goal = info["goal"]
         return jnp.concatenate([
             ee, jnp.stack([jnp.cos(yaw), jnp.sin(yaw), base.finger_opening(data)]),
-            box, base.quat_rot6(quat), goal, box - ee, goal - box,
+            box, geometry.quat_rot6(quat), goal, box - ee, goal - box,
         ])
 
     def _success(self, data, info):
         box, quat = base.free_body(data, BOX_QPOS)
         on_target = jnp.linalg.norm(box[:2] - info["goal"][:2]) < SUCCESS_XY
         resting = jnp.abs(box[2] - BOX_HALF) < 0.005
-        upright = base.quat_up_z(quat) > 0.95
+        upright = geometry.quat_up_z(quat) > 0.95
         released = ~base.gripper_closing(data) & (base.finger_opening(data) > 2 * BOX_HALF + 0.008)
         return on_target & resting & upright & released
 
@@ -92,7 +92,7 @@ class PickPlace(base.ManipulationEnv):
     def _disturb(self, data, info):
         box, _ = base.free_body(data, BOX_QPOS)
         anchors = jnp.stack([box[:2], info["goal"][:2]])
-        xy = base.sample_separated(info["disturb_key"], REGION_LOW, REGION_HIGH, anchors, 0.1)
+        xy = geometry.sample_separated(info["disturb_key"], REGION_LOW, REGION_HIGH, anchors, 0.1)
         goal = jnp.append(xy, BOX_HALF)
         data = data.replace(mocap_pos=data.mocap_pos.at[0].set(goal.at[2].set(0.0)))
         return data, {**info, "goal": goal}

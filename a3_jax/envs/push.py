@@ -28,7 +28,7 @@ from typing import ClassVar
 import jax
 import jax.numpy as jnp
 
-from a3_jax.envs import base
+from a3_jax.envs import base, geometry
 
 BLOCK_HALF = 0.025  # m
 BLOCK_QPOS = 6
@@ -52,11 +52,11 @@ class Push(base.ManipulationEnv):
 
     def _init(self, key, data):
         k_block, k_yaw, k_goal, k_hand = jax.random.split(key, 4)
-        block_xy = base.uniform(k_block, *BLOCK_REGION)
-        goal_xy = base.sample_separated(k_goal, *GOAL_REGION, block_xy[None], MIN_SEPARATION)
-        hand = base.uniform(k_hand, (-0.12, -0.12, 0.12), (0.12, 0.12, 0.22))
+        block_xy = geometry.uniform(k_block, *BLOCK_REGION)
+        goal_xy = geometry.sample_separated(k_goal, *GOAL_REGION, block_xy[None], MIN_SEPARATION)
+        hand = geometry.uniform(k_hand, (-0.12, -0.12, 0.12), (0.12, 0.12, 0.22))
         data = base.set_hand(data, hand, jnp.zeros(()))
-        yaw = base.uniform(k_yaw, -jnp.pi / 4, jnp.pi / 4)
+        yaw = geometry.uniform(k_yaw, -jnp.pi / 4, jnp.pi / 4)
         data = base.set_free_body(data, BLOCK_QPOS, BLOCK_DOF, jnp.append(block_xy, BLOCK_HALF), yaw)
         goal = jnp.append(goal_xy, BLOCK_HALF)
         data = data.replace(mocap_pos=data.mocap_pos.at[0].set(goal.at[2].set(0.0)))
@@ -67,7 +67,7 @@ class Push(base.ManipulationEnv):
         block, quat = base.free_body(data, BLOCK_QPOS)
         goal = info["goal"]
         return jnp.concatenate([
-            ee, base.finger_opening(data)[None], block, base.quat_rot6(quat), goal, block - ee, goal - block,
+            ee, base.finger_opening(data)[None], block, geometry.quat_rot6(quat), goal, block - ee, goal - block,
         ])
 
     def _success(self, data, info):
@@ -88,7 +88,7 @@ class Push(base.ManipulationEnv):
     def _disturb(self, data, info):
         block, _ = base.free_body(data, BLOCK_QPOS)
         old = info["goal"][:2]
-        xy = base.sample_separated(
+        xy = geometry.sample_separated(
             info["disturb_key"], *GOAL_REGION, jnp.stack([block[:2], old]), jnp.array([MIN_SEPARATION, 0.1])
         )
         goal = jnp.append(xy, BLOCK_HALF)

@@ -18,7 +18,7 @@ from typing import ClassVar
 import jax
 import jax.numpy as jnp
 
-from a3_jax.envs import base
+from a3_jax.envs import base, geometry
 
 GOAL_LOW = (-0.2, -0.2, 0.05)
 GOAL_HIGH = (0.2, 0.2, 0.25)
@@ -39,9 +39,9 @@ class Reach(base.ManipulationEnv):
 
     def _init(self, key, data):
         k_goal, k_hand = jax.random.split(key)
-        hand = base.uniform(k_hand, (-0.15, -0.15, 0.08), (0.15, 0.15, 0.22))
+        hand = geometry.uniform(k_hand, (-0.15, -0.15, 0.08), (0.15, 0.15, 0.22))
         # at least 10 cm away, so every episode is a real reach
-        goal = base.sample_separated(k_goal, GOAL_LOW, GOAL_HIGH, hand[None], MIN_DIST)
+        goal = geometry.sample_separated(k_goal, GOAL_LOW, GOAL_HIGH, hand[None], MIN_DIST)
         data = base.set_hand(data, hand, jnp.zeros(()))
         data = data.replace(mocap_pos=data.mocap_pos.at[0].set(goal))
         return data, {"goal": goal}

@@ -30,7 +30,7 @@ from typing import ClassVar
 import jax
 import jax.numpy as jnp
 
-from a3_jax.envs import base
+from a3_jax.envs import base, geometry
 
 BLOCK_HALF = 0.02  # m, both blocks
 A_QPOS, A_DOF = 6, 6
@@ -59,13 +59,13 @@ class Stack(base.ManipulationEnv):
 
     def _init(self, key, data):
         k_a, k_b, k_ya, k_yb, k_hand, k_hyaw = jax.random.split(key, 6)
-        a_xy = base.uniform(k_a, *REGION)
-        b_xy = base.sample_separated(k_b, *REGION, a_xy[None], MIN_SEPARATION)
-        hand = base.uniform(k_hand, (-0.12, -0.12, 0.12), (0.12, 0.12, 0.22))
-        data = base.set_hand(data, hand, base.uniform(k_hyaw, -0.3, 0.3))
+        a_xy = geometry.uniform(k_a, *REGION)
+        b_xy = geometry.sample_separated(k_b, *REGION, a_xy[None], MIN_SEPARATION)
+        hand = geometry.uniform(k_hand, (-0.12, -0.12, 0.12), (0.12, 0.12, 0.22))
+        data = base.set_hand(data, hand, geometry.uniform(k_hyaw, -0.3, 0.3))
         quarter = jnp.pi / 4
-        data = base.set_free_body(data, A_QPOS, A_DOF, jnp.append(a_xy, BLOCK_HALF), base.uniform(k_ya, -quarter, quarter))
-        data = base.set_free_body(data, B_QPOS, B_DOF, jnp.append(b_xy, BLOCK_HALF), base.uniform(k_yb, -quarter, quarter))
+        data = base.set_free_body(data, A_QPOS, A_DOF, jnp.append(a_xy, BLOCK_HALF), geometry.uniform(k_ya, -quarter, quarter))
+        data = base.set_free_body(data, B_QPOS, B_DOF, jnp.append(b_xy, BLOCK_HALF), geometry.uniform(k_yb, -quarter, quarter))
         return data, {"goal": goal_of(data)}
 
     def _update_info(self, data, info):
@@ -77,7 +77,7 @@ class Stack(base.ManipulationEnv):
         b, qb = base.free_body(data, B_QPOS)
         return jnp.concatenate([
             ee, jnp.stack([jnp.cos(yaw), jnp.sin(yaw), base.finger_opening(data)]),
-            a, base.quat_rot6(qa), b, base.quat_rot6(qb), a - ee, b - a,
+            a, geometry.quat_rot6(qa), b, geometry.quat_rot6(qb), a - ee, b - a,
         ])
 
     def _success(self, data, info):
@@ -86,7 +86,7 @@ class Stack(base.ManipulationEnv):
         centred = jnp.linalg.norm(a[:2] - b[:2]) < SUCCESS_XY
         on_top = jnp.abs(a[2] - b[2] - 2 * BLOCK_HALF) < 0.005
         b_down = jnp.abs(b[2] - BLOCK_HALF) < 0.005
-        upright = base.quat_up_z(qa) > 0.95
+        upright = geometry.quat_up_z(qa) > 0.95
         released = ~base.gripper_closing(data) & (base.finger_opening(data) > 2 * BLOCK_HALF + 0.008)
         return centred & on_top & b_down & upright & released
 
@@ -107,7 +107,7 @@ class Stack(base.ManipulationEnv):
         a, _ = base.free_body(data, A_QPOS)
         b, _ = base.free_body(data, B_QPOS)
         k_xy, k_yaw = jax.random.split(info["disturb_key"])
-        xy = base.sample_separated(k_xy, *REGION, jnp.stack([a[:2], b[:2]]), jnp.array([MIN_SEPARATION, 0.08]))
-        yaw = base.uniform(k_yaw, -jnp.pi / 4, jnp.pi / 4)
+        xy = geometry.sample_separated(k_xy, *REGION, jnp.stack([a[:2], b[:2]]), jnp.array([MIN_SEPARATION, 0.08]))
+        yaw = geometry.uniform(k_yaw, -jnp.pi / 4, jnp.pi / 4)
         data = base.set_free_body(data, B_QPOS, B_DOF, jnp.append(xy, BLOCK_HALF), yaw)
         return data, {**info, "goal": goal_of(data)}
