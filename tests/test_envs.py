@@ -1,9 +1,12 @@
 """Tests of a3_jax.envs: registry, interface, shapes under jit and vmap, determinism, bad input.
 
-Every registered env is exercised through one shared batch of 64 scripted-expert episodes
-(`expert_rollout` in conftest.py, a compiled `vmap` + `lax.scan`); the per-step semantics
-(action scaling, workspace clamp, non-finite actions, absorbing `done`) are checked on `reach`,
-whose step compiles fastest, since they live in the shared base class.
+Every registered env is traced (shapes under `jit`, bad input) and exercised through one shared
+batch of 64 scripted-expert episodes (`expert_rollout` in conftest.py, a compiled `vmap` +
+`lax.scan`). The batched runs of three of the four dynamic variants are `slow` (run them with
+`-m slow`): each costs a trace and a run, and their step program is the nominal task's, which the
+fast suite runs; `pick_place_dynamic` stands for them. The per-step semantics (action scaling,
+workspace clamp, non-finite actions, absorbing `done`) are checked on `reach`, whose step compiles
+fastest, since they live in the shared base class.
 """
 
 import dataclasses
@@ -19,6 +22,9 @@ from a3_jax.envs import base, rollout
 ALL = envs.names()
 NOMINAL = envs.nominal_names()
 DYNAMIC = tuple(n for n in ALL if n.endswith("_dynamic"))
+FAST_DYNAMIC = ("pick_place_dynamic",)
+# every env, the batched runs of most dynamic variants marked slow
+RUN = [n if n in NOMINAL + FAST_DYNAMIC else pytest.param(n, marks=pytest.mark.slow) for n in ALL]
 
 
 # ------------------------------------------------------------------------------------------ registry
@@ -102,7 +108,7 @@ def test_shapes_and_dtypes_under_jit(name):
     _check_state(jax.eval_shape(jax.jit(env.step), state, action), env)
 
 
-@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("name", RUN)
 def test_shapes_and_dtypes_under_vmap(name, expert_rollout):
     env, keys, result = expert_rollout(name)
     batch, steps = keys.shape[0], env.episode_length
@@ -112,7 +118,7 @@ def test_shapes_and_dtypes_under_vmap(name, expert_rollout):
     assert result.valid.shape == result.phase.shape == (batch, steps)
 
 
-@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("name", RUN)
 def test_same_key_same_episode_other_key_other_episode(name, expert_rollout):
     env, keys, result = expert_rollout(name)
     distinct = len(np.unique(keys, axis=0))
@@ -129,7 +135,7 @@ def test_same_key_same_episode_other_key_other_episode(name, expert_rollout):
     assert len({tuple(np.round(o, 6)) for o in result.obs[:distinct, 0]}) == distinct
 
 
-@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("name", RUN)
 def test_episodes_are_finite_and_absorbing(name, expert_rollout):
     env, _, result = expert_rollout(name)
     assert np.all(np.isfinite(result.obs)) and np.all(np.isfinite(result.final.data.qpos))
@@ -144,7 +150,7 @@ def test_episodes_are_finite_and_absorbing(name, expert_rollout):
     np.testing.assert_array_equal(result.final.reward, result.success.astype(np.float32))
 
 
-@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("name", RUN)
 def test_phase_labels(name, expert_rollout):
     _, _, result = expert_rollout(name)
     phases = result.phase[result.valid]
@@ -156,7 +162,7 @@ def test_phase_labels(name, expert_rollout):
         assert np.all(result.phase[:, 0] == 0)  # episodes start in free space
 
 
-@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("name", RUN)
 def test_dynamic_variant_displaces_the_world_once(name, expert_rollout):
     env, keys, result = expert_rollout(name)
     start = jax.tree_util.tree_map(np.asarray, rollout._reset_jit(env, keys))

@@ -9,7 +9,10 @@ from a3_jax import envs
 from a3_jax.envs import base, experts, perturb
 
 NOMINAL = envs.nominal_names()
-DYNAMIC = tuple(n for n in envs.names() if n.endswith("_dynamic"))
+# the batched runs of most dynamic variants are slow (see test_envs.py); pick_place_dynamic is fast
+DYNAMIC = [n if n == "pick_place_dynamic" else pytest.param(n, marks=pytest.mark.slow)
+           for n in envs.names() if n.endswith("_dynamic")]
+RUN = list(NOMINAL) + DYNAMIC
 
 
 def _distinct(keys, result):
@@ -34,7 +37,7 @@ def test_expert_copes_with_dynamic_variant(name, expert_rollout):
     assert np.sum(result.success & result.final.info["disturbed"]) >= 0.5 * len(result.success)
 
 
-@pytest.mark.parametrize("name", envs.names())
+@pytest.mark.parametrize("name", RUN)
 def test_expert_actions_are_valid(name, expert_rollout):
     env, _, result = expert_rollout(name)
     actions = result.actions[result.valid]
