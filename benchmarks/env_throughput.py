@@ -6,7 +6,9 @@
 For every task and batch size: `jit(scan(vmap(step)))` over --steps control steps, warm-up, then the
 median of --repeats timed calls (`a3_jax.envs.throughput.mjx_throughput`); in the same run, plain
 MuJoCo (`mujoco.mj_step` in a Python loop, same scene and substeps) on one environment. The results
-file is rewritten after every measurement, so a run cut short keeps what it measured.
+file is rewritten after every measurement, so a run cut short keeps what it measured; with --merge
+the tasks measured are added to (or replace those in) an existing file of the same device, so a long
+sweep can be split into several commands.
 """
 
 import argparse
@@ -30,12 +32,20 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20, help="control steps per timed call")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--cpu-steps", type=int, default=500, help="control steps of the CPU MuJoCo loop (0: skip)")
+    parser.add_argument("--merge", action="store_true", help="add to an existing --out of the same device")
     args = parser.parse_args()
 
     device = throughput.device_description()
     sizes = args.batch_sizes or throughput.batch_sizes_up_to(256 if device["platform"] == "cpu" else 32768)
     results = {**device, "xla_flags": os.environ.get("XLA_FLAGS", ""), "date": time.strftime("%Y-%m-%d %H:%M:%S"),
                "steps": args.steps, "repeats": args.repeats, "mjx": {}, "cpu_mujoco": {}, "best": {}}
+    if args.merge and os.path.exists(args.out):
+        with open(args.out) as f:
+            old = json.load(f)
+        if old.get("device_kind") != device["device_kind"]:
+            raise SystemExit(f"--merge: {args.out} was measured on {old.get('device_kind')!r}, not {device['device_kind']!r}")
+        for part in ("mjx", "cpu_mujoco", "best"):
+            results[part] = old.get(part, {})
 
     def write():
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
@@ -44,14 +54,15 @@ def main() -> None:
 
     for name in args.tasks:
         env = envs.make(name)
-        results["mjx"][name] = []
+        results["mjx"].setdefault(name, [])
         if args.cpu_steps:
             cpu = throughput.cpu_mujoco_throughput(env, args.cpu_steps)
             results["cpu_mujoco"][name] = cpu
             print(f"{name:12s} CPU MuJoCo        {cpu['steps_per_s']:12.0f} steps/s", flush=True)
         for batch in sizes:
             r = throughput.mjx_throughput(env, batch, args.steps, args.repeats)
-            results["mjx"][name].append(r)
+            kept = [old for old in results["mjx"][name] if old["batch_size"] != batch]
+            results["mjx"][name] = sorted(kept + [r], key=lambda x: x["batch_size"])
             best = max(results["mjx"][name], key=lambda x: x["steps_per_s"])
             results["best"][name] = {"batch_size": best["batch_size"], "steps_per_s": best["steps_per_s"],
                                      "physics_steps_per_s": best["physics_steps_per_s"]}

@@ -2,6 +2,7 @@
 
 Runs every registered task's expert on N episodes (default 4096, one batch on a GPU) and writes the
 success rate and episode lengths with the device and versions. Logic: `a3_jax.envs.rollout.evaluate`.
+With --merge the tasks run are added to an existing results file of the same device and settings.
 """
 
 import argparse
@@ -23,10 +24,18 @@ def main() -> None:
     parser.add_argument("--chunk-size", type=int, default=4096, help="episodes per compiled batch")
     parser.add_argument("--tasks", nargs="+", default=list(envs.names()), choices=envs.names(), metavar="TASK")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--merge", action="store_true", help="add to an existing --out of the same device")
     args = parser.parse_args()
 
     results = {**throughput.device_description(), "episodes": args.episodes, "seed": args.seed,
                "xla_flags": os.environ.get("XLA_FLAGS", ""), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "tasks": {}}
+    if args.merge and os.path.exists(args.out):
+        with open(args.out) as f:
+            old = json.load(f)
+        same = all(old.get(k) == results[k] for k in ("device_kind", "episodes", "seed"))
+        if not same:
+            raise SystemExit(f"--merge: {args.out} has another device, episode count or seed")
+        results["tasks"] = old.get("tasks", {})
     for name in args.tasks:
         env = envs.make(name)
         stats = rollout.evaluate(env, experts.make(env), args.episodes, jax.random.PRNGKey(args.seed), args.chunk_size)
