@@ -18,6 +18,7 @@ import pytest
 
 from a3_jax import envs
 from a3_jax.envs import base, rollout
+from a3_jax.envs.reach import Reach
 
 ALL = envs.names()
 NOMINAL = envs.nominal_names()
@@ -91,6 +92,7 @@ def _check_state(state, env, batch=()):
     check(info["phase"], (), jnp.int32)
     check(info["episode_key"], (2,), jnp.uint32)
     check(info["nonfinite_action"], (), jnp.bool_)
+    check(info["diverged"], (), jnp.bool_)
     check(info["goal"], (3,), jnp.float32)
     check(info["disturb_step"], (), jnp.int32)
     check(info["disturbed"], (), jnp.bool_)
@@ -139,6 +141,7 @@ def test_same_key_same_episode_other_key_other_episode(name, expert_rollout):
 def test_episodes_are_finite_and_absorbing(name, expert_rollout):
     env, _, result = expert_rollout(name)
     assert np.all(np.isfinite(result.obs)) and np.all(np.isfinite(result.final.data.qpos))
+    assert not result.final.info["diverged"].any()
     np.testing.assert_array_equal(result.final.info["step"], result.length)
     for i, n in enumerate(result.length):
         assert result.valid[i, :n].all() and not result.valid[i, n:].any()
@@ -305,3 +308,25 @@ def test_throughput_measures(reach):
     cpu = throughput.cpu_mujoco_throughput(env, steps=5)
     assert cpu["steps_per_s"] > 0
     assert throughput.batch_sizes_up_to(32768)[-1] == 32768 and throughput.batch_sizes_up_to(5) == [1, 2, 4]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Exploding(Reach):
+    """reach whose physics goes NaN on command (an action with dx > 0.9)."""
+
+    def _simulate(self, data, hand0, hand1):
+        data = super()._simulate(data, hand0, hand1)
+        blow = hand1[0] - hand0[0] > 0.9 * self.xyz_scale
+        return data.replace(qvel=jnp.where(blow, jnp.nan, data.qvel))
+
+
+def test_diverged_physics_ends_the_episode_without_nans():
+    env = _Exploding(name="reach")
+    reset, step = jax.jit(env.reset), jax.jit(env.step)
+    state = step(reset(jax.random.PRNGKey(3)), jnp.array([0.5, 0.0, 0.0, 0.0]))
+    assert not bool(state.info["diverged"]) and not bool(state.done)
+    after = step(state, jnp.array([1.0, 0.0, 0.0, 0.0]))
+    assert bool(after.info["diverged"]) and bool(after.done) and not bool(after.success)
+    for a, b in zip(jax.tree_util.tree_leaves(after.data), jax.tree_util.tree_leaves(state.data)):
+        np.testing.assert_array_equal(a, b)
+    assert np.all(np.isfinite(after.obs))

@@ -30,6 +30,8 @@ An action of the wrong shape raises `ValueError` at trace time.
 
 Episodes end (`done`) on success or when `info["step"]` reaches `episode_length`. Stepping a done
 state returns it unchanged (absorbing), so a batched harness can keep stepping finished episodes.
+Should the simulation ever go non-finite, that step is discarded and the episode ends as a failure
+in its last finite state with `info["diverged"]` set.
 
 The end-effector point is the grasp point, midway between the finger pads.
 """
@@ -84,6 +86,8 @@ class State:
         "episode_key": (2,) uint32, a per-episode key drawn at reset (experts derive their
           per-episode mode from it, so a demonstration's mode is a function of the reset key);
         "nonfinite_action": () bool, the last action had a non-finite entry and was held;
+        "diverged": () bool, the physics went non-finite; the step was discarded and the episode
+          ended as a failure (never seen with the scripted experts; a guard for learned policies);
         "goal": (3,) float32, where the task wants the end effector / object (m, world frame);
         "disturb_step": () int32, step at which the dynamic variant displaces the world (-1: never);
         "disturbed": () bool, the displacement has happened;
@@ -283,6 +287,7 @@ class ManipulationEnv:
             "phase": jnp.zeros((), jnp.int32),
             "episode_key": k_episode,
             "nonfinite_action": jnp.zeros((), bool),
+            "diverged": jnp.zeros((), bool),
             "disturb_step": disturb_step.astype(jnp.int32),
             "disturbed": jnp.zeros((), bool),
             "disturb_key": k_dist,
@@ -342,12 +347,17 @@ class ManipulationEnv:
         hand1 = jnp.concatenate([pos1, yaw1[None]])
         target = jnp.where(action[-1] > 0, FINGER_CLOSED, FINGER_OPEN)
         ctrl = jnp.where(finite, jnp.full_like(data.ctrl, target), data.ctrl)
-        data = self._simulate(data.replace(ctrl=ctrl), hand0, hand1)
+        simulated = self._simulate(data.replace(ctrl=ctrl), hand0, hand1)
+        # A diverged simulation (non-finite positions or velocities) is discarded: the episode ends
+        # as a failure in the last finite state, flagged, so NaNs never reach a harness.
+        diverged = ~(jnp.all(jnp.isfinite(simulated.qpos)) & jnp.all(jnp.isfinite(simulated.qvel)))
+        data = jax.tree_util.tree_map(lambda old, new: jnp.where(diverged, old, new), state.data, simulated)
 
-        info = self._update_info(data, {**info, "step": info["step"] + 1, "nonfinite_action": ~finite})
+        info = {**info, "step": info["step"] + 1, "nonfinite_action": ~finite, "diverged": diverged}
+        info = self._update_info(data, info)
         info["phase"] = self._phase(data, info).astype(jnp.int32)
-        success = self._success(data, info)
-        done = success | (info["step"] >= self.episode_length)
+        success = self._success(data, info) & ~diverged
+        done = success | diverged | (info["step"] >= self.episode_length)
         new_state = State(
             data=data,
             obs=self._obs(data, info).astype(jnp.float32),
