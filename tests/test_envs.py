@@ -1,9 +1,12 @@
 """Tests of a3_jax.envs: registry, interface, shapes under jit and vmap, determinism, bad input.
 
-Every registered env is exercised through one shared batch of 64 scripted-expert episodes
-(`expert_rollout` in conftest.py, a compiled `vmap` + `lax.scan`); the per-step semantics
-(action scaling, workspace clamp, non-finite actions, absorbing `done`) are checked on `reach`,
-whose step compiles fastest, since they live in the shared base class.
+Every registered env is traced (shapes under `jit`, bad input) and exercised through one shared
+batch of 64 scripted-expert episodes (`expert_rollout` in conftest.py, a compiled `vmap` +
+`lax.scan`). The batched runs of three of the four dynamic variants are `slow` (run them with
+`-m slow`): each costs a trace and a run, and their step program is the nominal task's, which the
+fast suite runs; `pick_place_dynamic` stands for them. The per-step semantics (action scaling,
+workspace clamp, non-finite actions, absorbing `done`) are checked on `reach`, whose step compiles
+fastest, since they live in the shared base class.
 """
 
 import dataclasses
@@ -15,10 +18,14 @@ import pytest
 
 from a3_jax import envs
 from a3_jax.envs import base, rollout
+from a3_jax.envs.reach import Reach
 
 ALL = envs.names()
 NOMINAL = envs.nominal_names()
 DYNAMIC = tuple(n for n in ALL if n.endswith("_dynamic"))
+FAST_DYNAMIC = ("pick_place_dynamic",)
+# every env, the batched runs of most dynamic variants marked slow
+RUN = [n if n in NOMINAL + FAST_DYNAMIC else pytest.param(n, marks=pytest.mark.slow) for n in ALL]
 
 
 # ------------------------------------------------------------------------------------------ registry
@@ -85,6 +92,7 @@ def _check_state(state, env, batch=()):
     check(info["phase"], (), jnp.int32)
     check(info["episode_key"], (2,), jnp.uint32)
     check(info["nonfinite_action"], (), jnp.bool_)
+    check(info["diverged"], (), jnp.bool_)
     check(info["goal"], (3,), jnp.float32)
     check(info["disturb_step"], (), jnp.int32)
     check(info["disturbed"], (), jnp.bool_)
@@ -102,7 +110,7 @@ def test_shapes_and_dtypes_under_jit(name):
     _check_state(jax.eval_shape(jax.jit(env.step), state, action), env)
 
 
-@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("name", RUN)
 def test_shapes_and_dtypes_under_vmap(name, expert_rollout):
     env, keys, result = expert_rollout(name)
     batch, steps = keys.shape[0], env.episode_length
@@ -112,7 +120,7 @@ def test_shapes_and_dtypes_under_vmap(name, expert_rollout):
     assert result.valid.shape == result.phase.shape == (batch, steps)
 
 
-@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("name", RUN)
 def test_same_key_same_episode_other_key_other_episode(name, expert_rollout):
     env, keys, result = expert_rollout(name)
     distinct = len(np.unique(keys, axis=0))
@@ -129,10 +137,11 @@ def test_same_key_same_episode_other_key_other_episode(name, expert_rollout):
     assert len({tuple(np.round(o, 6)) for o in result.obs[:distinct, 0]}) == distinct
 
 
-@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("name", RUN)
 def test_episodes_are_finite_and_absorbing(name, expert_rollout):
     env, _, result = expert_rollout(name)
     assert np.all(np.isfinite(result.obs)) and np.all(np.isfinite(result.final.data.qpos))
+    assert not result.final.info["diverged"].any()
     np.testing.assert_array_equal(result.final.info["step"], result.length)
     for i, n in enumerate(result.length):
         assert result.valid[i, :n].all() and not result.valid[i, n:].any()
@@ -144,7 +153,7 @@ def test_episodes_are_finite_and_absorbing(name, expert_rollout):
     np.testing.assert_array_equal(result.final.reward, result.success.astype(np.float32))
 
 
-@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("name", RUN)
 def test_phase_labels(name, expert_rollout):
     _, _, result = expert_rollout(name)
     phases = result.phase[result.valid]
@@ -156,7 +165,7 @@ def test_phase_labels(name, expert_rollout):
         assert np.all(result.phase[:, 0] == 0)  # episodes start in free space
 
 
-@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("name", RUN)
 def test_dynamic_variant_displaces_the_world_once(name, expert_rollout):
     env, keys, result = expert_rollout(name)
     start = jax.tree_util.tree_map(np.asarray, rollout._reset_jit(env, keys))
@@ -299,3 +308,25 @@ def test_throughput_measures(reach):
     cpu = throughput.cpu_mujoco_throughput(env, steps=5)
     assert cpu["steps_per_s"] > 0
     assert throughput.batch_sizes_up_to(32768)[-1] == 32768 and throughput.batch_sizes_up_to(5) == [1, 2, 4]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Exploding(Reach):
+    """reach whose physics goes NaN on command (an action with dx > 0.9)."""
+
+    def _simulate(self, data, hand0, hand1):
+        data = super()._simulate(data, hand0, hand1)
+        blow = hand1[0] - hand0[0] > 0.9 * self.xyz_scale
+        return data.replace(qvel=jnp.where(blow, jnp.nan, data.qvel))
+
+
+def test_diverged_physics_ends_the_episode_without_nans():
+    env = _Exploding(name="reach")
+    reset, step = jax.jit(env.reset), jax.jit(env.step)
+    state = step(reset(jax.random.PRNGKey(3)), jnp.array([0.5, 0.0, 0.0, 0.0]))
+    assert not bool(state.info["diverged"]) and not bool(state.done)
+    after = step(state, jnp.array([1.0, 0.0, 0.0, 0.0]))
+    assert bool(after.info["diverged"]) and bool(after.done) and not bool(after.success)
+    for a, b in zip(jax.tree_util.tree_leaves(after.data), jax.tree_util.tree_leaves(state.data)):
+        np.testing.assert_array_equal(a, b)
+    assert np.all(np.isfinite(after.obs))
