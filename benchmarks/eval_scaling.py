@@ -3,9 +3,9 @@
 For each device count n (a prefix of `jax.devices()`), A³ and fixed(H) run whole-episode sharded
 rollouts (`a3_jax.eval.sharding.sharded_rollout` over a mesh of the first n devices), compiled first
 and then timed on fresh episodes. Reported: episodes/s, env-steps/s, and the scaling efficiency
-against the one-device run of the same call (`throughput_n / (n · throughput_1)` at a fixed
-per-device batch; `throughput_n / throughput_1 / n` likewise at a fixed total batch). Also checks
-that the n-device run's per-episode results equal the one-device run's for the same keys.
+against the one-device run of the same call and mode, `episodes/s(n) / (n · episodes/s(1))`
+(1.0 = linear). At a fixed total batch the same environments run on every device count, so the
+script also checks that their per-episode results equal the fewer-device run's.
 
     python benchmarks/eval_scaling.py --total 32768 --per-device 8192 --out benchmarks/results/eval_scaling.json
 
