@@ -25,6 +25,23 @@ SCRIPT = textwrap.dedent("""
             np.testing.assert_array_equal(a, b)
         assert int(split.needed) == int(plain.needed)
         assert split.stats.decisions.sum() > 8
+
+    # An MJX task, first traced inside a 2-device shard_map, then over 4 devices, then unsharded:
+    # cached scene arrays must not carry the first mesh into the later traces.
+    from a3_jax import envs, models
+    from a3_jax.eval.sharding import env_mesh
+    from a3_jax.eval.tasks import TaskObserver
+    task = envs.make("reach", episode_length=6)
+    cfg = models.preset("tiny", action_dim=task.action_dim, obs_dim=task.obs_dim, num_tasks=1)
+    strategy = strategies.Fixed(models.make_policy(cfg), 3, num_steps=2)
+    params, key = models.init_params(cfg, jax.random.key(0)), jax.random.key(8)
+    kwargs = dict(observe=TaskObserver(0))
+    two = gather(sharded_rollout(task, strategy, params, key, 4, mesh=env_mesh(jax.devices()[:2]), **kwargs))
+    four = gather(sharded_rollout(task, strategy, params, key, 4, **kwargs))
+    plain = gather(rollout(task, strategy, params, key, 4, **kwargs))
+    for a, b, c in zip(two.stats, four.stats, plain.stats):
+        np.testing.assert_array_equal(a, c)
+        np.testing.assert_array_equal(b, c)
     print("OK")
 """)
 

@@ -135,7 +135,9 @@ def load_mj_model(xml_file: str, timestep: float, iterations: int, ls_iterations
 @functools.lru_cache(maxsize=None)
 def _mjx_model_and_data(xml_file: str, timestep: float, iterations: int, ls_iterations: int):
     mj_model = load_mj_model(xml_file, timestep, iterations, ls_iterations)
-    with jax.ensure_compile_time_eval():  # concrete arrays even when first called under a trace
+    # Concrete arrays even when first called under a trace, and free of any mesh context: arrays made
+    # inside a `shard_map` would carry its mesh and break later traces over another mesh.
+    with jax.sharding.use_abstract_mesh(jax.sharding.AbstractMesh((), ())), jax.ensure_compile_time_eval():
         model = mjx.put_model(mj_model)
         return model, mjx.make_data(model)
 
