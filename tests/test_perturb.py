@@ -124,6 +124,8 @@ def test_wrapper_forwards_the_interface_and_is_hashable():
     assert env.unwrapped is inner
     assert hash(env) == hash(perturb.wrap(inner, "noise:0.01+mask:0.2+stale:2"))
     assert env != perturb.wrap(inner, "noise:0.02+mask:0.2+stale:2")
+    assert perturb.wrap(inner, "noise:0.01") == perturb.Noise(inner, 0.01)  # positional parameters
+    assert perturb.wrap(inner, "mask:0.3:step") == perturb.Mask(inner, 0.3, True)
     with pytest.raises(AttributeError):
         env.no_such_attribute
 

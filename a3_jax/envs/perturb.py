@@ -32,7 +32,7 @@ longer changes. Nesting two wrappers of the same kind is rejected (their info en
 
 import dataclasses
 import functools
-from typing import Any, Callable
+from typing import Any, Callable, ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -48,7 +48,7 @@ class ObservationWrapper:
 
     env: Any
 
-    KEYS: tuple[str, ...] = ()  # info entries this wrapper owns (class constant)
+    KEYS: ClassVar[tuple[str, ...]] = ()  # info entries this wrapper owns
 
     def __getattr__(self, name):
         if name.startswith("__") or name == "env":
