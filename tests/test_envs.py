@@ -197,10 +197,12 @@ def test_bad_inputs_rejected():
     state = jax.eval_shape(env.reset, jax.ShapeDtypeStruct((2,), jnp.uint32))
     with pytest.raises(TypeError, match="real action"):
         jax.eval_shape(env.step, state, jax.ShapeDtypeStruct((4,), jnp.bool_))
-    with pytest.raises(ValueError, match="raw \\(2,\\) uint32 PRNG key"):
+    with pytest.raises(ValueError, match="raw \\(2,\\) uint32 or a typed key"):
         env.reset(jnp.zeros(3, jnp.uint32))
-    with pytest.raises(ValueError, match="raw \\(2,\\) uint32 PRNG key"):
-        env.reset(jax.random.key(0))
+    # A typed key is used as its raw key data: the same episode.
+    typed = jax.jit(env.reset)(jax.random.key(5))
+    raw = jax.jit(env.reset)(jax.random.key_data(jax.random.key(5)))
+    np.testing.assert_array_equal(typed.obs, raw.obs)
 
 
 # ------------------------------------------------------------------- per-step semantics (on reach)
