@@ -61,7 +61,8 @@ def horizon_over_episode(trace: dict, horizon: int, path: Path, title: str = "",
         ax.fill_between(steps, 0, horizon + 0.5, where=contact, step="post", color="tab:orange",
                         alpha=0.25, linewidth=0, label="contact-critical phase")
         made = (h > 0) & active
-        ax.bar(steps[made], h[made], width=h[made], align="edge", color="tab:blue", alpha=0.35,
+        executed = np.minimum(h[made], live - steps[made])  # the episode may end mid-commitment
+        ax.bar(steps[made], h[made], width=executed, align="edge", color="tab:blue", alpha=0.35,
                edgecolor="tab:blue", label="committed prefix")
         ax.plot(steps[made], h[made], "o", color="tab:blue", markersize=3)
         ax.axvline(live, color="k", linewidth=0.8, linestyle=":")
