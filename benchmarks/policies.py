@@ -1,9 +1,11 @@
 """Closed-loop success of every bundled policy at every fixed horizon l = 1 … H.
 
-For each task: `evaluate_task(task, ["fixed-grid"], episodes=N)` (every l on the same N episodes),
-then the best fixed horizon, its success, and the whole curve (success and forward calls against l),
-written to `benchmarks/results/policies.json`. The curve should show the paper's trade-off:
-forward calls fall as l grows, success eventually falls too.
+For each task and each bundled policy trained on it (the task's own, and `multi` where it covers
+the task): the fixed grid on N episodes (every l on the same episodes), the best fixed horizon, its
+success and the whole curve (success and forward calls against l), written to
+`benchmarks/results/policies.json`. The curve should show the paper's trade-off: forward calls fall
+as l grows, success eventually falls too. `--reuse DIR` takes the task's own-policy grids from
+results files already written there (e.g. by `benchmarks/main_table.py`) instead of re-running them.
 
     python benchmarks/policies.py --episodes 64
 """
@@ -14,10 +16,11 @@ from pathlib import Path
 
 import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
 
-from a3_jax import envs
+from a3_jax import envs, models
 from a3_jax.eval import results
 from a3_jax.eval.evaluate import best_fixed, meta
-from a3_jax.eval.run import evaluate_task
+from a3_jax.eval.run import evaluate_task, results_name
+from a3_jax.eval.tasks import base_task
 
 
 def main() -> None:
@@ -26,26 +29,34 @@ def main() -> None:
     parser.add_argument("--tasks", default=None, help="comma-separated (default: every registered task)")
     parser.add_argument("--out", default="benchmarks/results/policies.json")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--reuse", default=None, help="directory of results files to reuse")
     args = parser.parse_args()
     tasks = args.tasks.split(",") if args.tasks else list(envs.names())
     out = Path(args.out)
-    report = {"meta": meta(episodes=args.episodes, seed=args.seed), "tasks": {}}
+    report = {"meta": meta(episodes=args.episodes, seed=args.seed), "policies": {}}
     for task in tasks:
-        path = evaluate_task(task, ["fixed-grid"], episodes=args.episodes, seed=args.seed,
-                             out_dir=out.parent / "policies", timing=False, progress=lambda line: None)
-        rows = results.read(path)["rows"]
-        best = best_fixed(rows)
-        report["tasks"][task] = {
-            "policy": results.read(path)["meta"]["policy"],
-            "best_fixed_horizon": int(best["strategy"].split(":")[1]),
-            "best_success_rate": best["success_rate"],
-            "curve": [{k: r[k] for k in ("strategy", "success_rate", "ci95_low", "ci95_high",
-                                         "forward_calls", "mean_steps")} for r in rows],
-        }
-        curve = " ".join(f"{100 * r['success_rate']:.0f}" for r in rows)
-        print(f"{task:20s} best l={report['tasks'][task]['best_fixed_horizon']:>2} "
-              f"({100 * best['success_rate']:.1f} %); success by l: {curve}", flush=True)
-        out.write_text(json.dumps(report, indent=1))  # rewritten per task: a cut-off run keeps its rows
+        owners = [name for name in models.available() if base_task(task) in models.info(name)["tasks"]]
+        for policy in owners:
+            reused = Path(args.reuse or "-") / f"{results_name(task, ['a3', 'fixed-grid'], None)}.json"
+            if args.reuse and policy == base_task(task) and reused.exists():
+                path = reused
+            else:
+                path = evaluate_task(task, ["fixed-grid"], episodes=args.episodes, seed=args.seed,
+                                     policy=policy, out_dir=out.parent / "policies" / policy,
+                                     timing=False, progress=lambda line: None)
+            payload = results.read(path)
+            rows = [r for r in payload["rows"] if r["strategy"].startswith("fixed:")]
+            best = best_fixed(rows)
+            entry = {"task": task, "policy": policy, "episodes": payload["meta"]["episodes"],
+                     "best_fixed_horizon": int(best["strategy"].split(":")[1]),
+                     "best_success_rate": best["success_rate"],
+                     "curve": [{k: r[k] for k in ("strategy", "success_rate", "ci95_low", "ci95_high",
+                                                  "forward_calls", "mean_steps")} for r in rows]}
+            report["policies"][f"{policy}@{task}"] = entry
+            curve = " ".join(f"{100 * r['success_rate']:.0f}" for r in rows)
+            print(f"{policy:>10} on {task:20s} best l={entry['best_fixed_horizon']:>2} "
+                  f"({100 * best['success_rate']:.1f} %); success by l: {curve}", flush=True)
+            out.write_text(json.dumps(report, indent=1))  # rewritten each time: a cut-off run keeps its rows
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 
 from a3_jax.eval import results  # noqa: E402
@@ -37,6 +38,9 @@ def tradeoff(rows: list[dict], path: Path, title: str = "") -> Path:
                     marker="*", markersize=14, color=color, capsize=3,
                     label=f"{r['strategy']} (mean l = {r['mean_horizon']:.1f})")
     ax.set_xscale("log")
+    ax.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.ScalarFormatter())
+    ax.tick_params(axis="x", which="minor", labelsize=7)
     ax.set_xlabel("forward calls per episode")
     ax.set_ylabel("success rate (%)")
     ax.set_title(title or "success vs inference cost")
