@@ -2,7 +2,8 @@
 
 For each task: `a3_jax.eval.run.evaluate_task(task, ["a3", "fixed-grid"], episodes=N)` (every
 strategy on the same N episodes), its results file and figures under `--out`, and one Markdown
-table with, per task, the best fixed horizon (chosen per task, as the paper's grid search does), A³,
+table with, per task (every task with a results file under `--out`, so the table can be built over
+several runs), the best fixed horizon (chosen per task, as the paper's grid search does), A³,
 and the verdict: A³ wins or loses when the 95 % intervals do not overlap, else it ties.
 
     python benchmarks/main_table.py --episodes 1000 --out benchmarks/results/main_table
@@ -19,7 +20,9 @@ import jax
 from a3_jax import envs
 from a3_jax.eval import plots, results
 from a3_jax.eval.evaluate import best_fixed, meta
-from a3_jax.eval.run import evaluate_task
+from a3_jax.eval.run import evaluate_task, results_name
+
+SPECS = ["a3", "fixed-grid"]
 
 
 def verdict(a3: dict, fixed: dict) -> str:
@@ -64,14 +67,15 @@ def main() -> None:
     args = parser.parse_args()
     out = Path(args.out)
     tasks = args.tasks.split(",") if args.tasks else list(envs.names())
-    per_task = {}
     for task in tasks:
         start = time.perf_counter()
-        path = evaluate_task(task, ["a3", "fixed-grid"], episodes=args.episodes, seed=args.seed,
+        path = evaluate_task(task, SPECS, episodes=args.episodes, seed=args.seed,
                              out_dir=out, progress=lambda line: None)
-        per_task[task] = results.read(path)["rows"]
         plots.plot_results(path)
         print(f"{task}: {time.perf_counter() - start:.0f} s", flush=True)
+    # The table covers every task with a results file in `out`, so it can be built in several runs.
+    per_task = {task: results.read(out / f"{results_name(task, SPECS, None)}.json")["rows"]
+                for task in envs.names() if (out / f"{results_name(task, SPECS, None)}.json").exists()}
     info = meta(episodes=args.episodes)
     (out / "main_table.md").write_text(markdown(per_task, info))
     (out / "main_table.json").write_text(json.dumps({"meta": info, "rows": per_task}, indent=1))
