@@ -13,7 +13,7 @@ import jax
 import mujoco
 import numpy as np
 
-from a3_jax.envs import base
+from a3_jax.envs import base, render
 
 
 def mjx_throughput(env, batch_size: int, steps: int = 20, repeats: int = 5, seed: int = 0) -> dict:
@@ -92,15 +92,7 @@ def cpu_mujoco_throughput(env, steps: int = 500, seed: int = 0) -> dict:
       {"steps", "seconds", "steps_per_s" (control steps), "physics_steps_per_s"}.
     """
     model = env.mj_model
-    data = mujoco.MjData(model)
-    state = jax.jit(env.reset)(jax.random.PRNGKey(seed))
-    data.qpos[:] = np.asarray(state.data.qpos)
-    data.qvel[:] = np.asarray(state.data.qvel)
-    data.ctrl[:] = np.asarray(state.data.ctrl)
-    if model.nmocap:
-        data.mocap_pos[:] = np.asarray(state.data.mocap_pos)
-        data.mocap_quat[:] = np.asarray(state.data.mocap_quat)
-    mujoco.mj_forward(model, data)
+    data = render.to_mj_data(env, jax.jit(env.reset)(jax.random.PRNGKey(seed)))
     actions = np.random.default_rng(seed).uniform(-1.0, 1.0, (steps, env.action_dim))
     cpu_step(env, model, data, actions[0])  # warm-up
     start = time.perf_counter()
