@@ -23,6 +23,10 @@ def test_wilson_interval_known_values():
     lo, hi = results.wilson_interval(7, 10)
     assert abs(lo - 0.3968) < 1e-3 and abs(hi - 0.8922) < 1e-3
     assert results.wilson_interval(0, 20)[0] == 0.0 and results.wilson_interval(20, 20)[1] == 1.0
+    for n in (1, 7, 100, 1000):
+        for wins in {0, 1, n // 3, n - 1, n}:
+            lo, hi = results.wilson_interval(wins, n)
+            assert lo <= wins / n <= hi
 
 
 def test_summarize_and_split():
