@@ -2,7 +2,7 @@
 
 For each strategy (fixed:1, fixed:H, a3 by default) and batch size N: one whole-episode rollout of
 N environments of the task with its bundled policy, compiled first (a separate, untimed run), then
-timed on fresh episodes. Reported: simulated env-steps/s (N·T per wall second), executed env-steps/s
+timed on fresh episodes. The results file is rewritten after every row. Reported: simulated env-steps/s (N·T per wall second), executed env-steps/s
 (steps of still-running episodes), decisions/s, and the waste ratio `spent/needed` of policy lanes
 (the harness serves decisions in batches of `capacity`; 1.0 = no padding).
 
@@ -59,18 +59,19 @@ def main() -> None:
     on_cpu = jax.devices()[0].platform == "cpu"
     sizes = [int(b) for b in (args.batch_sizes or ("16,64" if on_cpu else "1024,8192,32768")).split(",")]
     specs = (args.strategies or f"fixed:1,fixed:{setup.policy.horizon},a3").split(",")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
     rows = []
-    for spec in specs:
-        for n in sizes:
+    for n in sizes:  # size-major and rewritten after every row, so a run cut short keeps what it measured
+        for spec in specs:
             row = measure(setup, spec, n, args.capacity)
             rows.append(row)
             print(f"{spec:>9} N={n:>6}: {row['sim_steps_per_s']:>12,.0f} env-steps/s "
                   f"({row['executed_steps_per_s']:>12,.0f} executed), {row['decisions_per_s']:>10,.0f} "
                   f"decisions/s, waste {row['waste']:.3f}, compile {row['compile_and_first_run_s']:.0f} s",
                   flush=True)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"meta": meta(task=args.task, policy=setup.policy_name), "rows": rows}, indent=1))
+            out.write_text(json.dumps({"meta": meta(task=args.task, policy=setup.policy_name), "rows": rows},
+                                      indent=1))
     print(f"wrote {out}")
 
 

@@ -23,6 +23,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--tasks", help="comma-separated tasks (default: every task of the suite)")
     parser.add_argument("--multi-name", default="multi", help="name of the multi-task policy")
     parser.add_argument("--no-multi", action="store_true", help="skip the multi-task policy")
+    parser.add_argument("--no-single", action="store_true",
+                        help="train only the multi-task policy (the bundled single-task ones stay)")
     parser.add_argument("--preset", default="small", choices=sorted(recipe.PRESET_TRAINING))
     parser.add_argument("--steps", type=int, help="steps per single-task policy (preset default)")
     parser.add_argument("--multi-steps", type=int, help="steps of the multi-task policy "
@@ -43,6 +45,11 @@ def main(argv: list[str] | None = None) -> int:
     data_dirs = {}
     for task in tasks:
         given = [pathlib.Path(args.data_root) / task] if args.data_root else None
+        if args.no_single:
+            data_dirs[task] = given[0] if given else work / task / "data" / task
+            if not (data_dirs[task] / "meta.json").is_file():
+                recipe.collect_demos(task, args.episodes, args.seed, data_dirs[task])
+            continue
         directory, metrics = recipe.train_policy(
             [task], out=work / task, steps=args.steps, data_dirs=given, model_preset=args.preset,
             seed=args.seed, num_episodes=args.episodes, batch_size=args.batch_size,
