@@ -153,3 +153,23 @@ def test_bad_strategy_names_and_horizons_are_rejected():
         strategies.Fixed(policy, 9)
     assert strategies.parse("fixed:3", policy).name == "fixed:3"
     assert strategies.parse("a3-released", policy).name == "a3-released"
+
+
+def test_a3_options_in_strategy_names_set_the_config_and_name_the_results():
+    policy = PointPolicy(horizon=5)
+    strategy = strategies.parse("a3:delta_scale=0.5:num_samples=16:max_horizon=1", policy, num_steps=4)
+    assert strategy.config == A3Config(delta_scale=0.5, num_samples=16, max_horizon=1, num_steps=4)
+    assert strategy.name == "a3:delta_scale=0.5:num_samples=16:max_horizon=1"
+    released = strategies.parse("a3-released:bonus_action=false", policy).config
+    assert released == A3Config.released(bonus_action=False)
+    assert strategies.parse("a3:max_horizon=none", policy).config.max_horizon is None
+    with pytest.raises(ValueError, match="FIELD one of num_samples"):
+        strategies.parse("a3:K=16", policy)
+    with pytest.raises(ValueError, match="FIELD=VALUE"):
+        strategies.parse("a3:delta_scale", policy)
+    with pytest.raises(ValueError, match="takes a float"):
+        strategies.parse("a3:delta_scale=big", policy)
+    with pytest.raises(ValueError, match="true/false"):
+        strategies.parse("a3:bonus_action=1", policy)
+    with pytest.raises(ValueError, match="delta_scale must be > 0"):
+        strategies.parse("a3:delta_scale=0", policy)

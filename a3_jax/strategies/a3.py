@@ -16,9 +16,12 @@ class A3:
 
     policy: FlowPolicy
     config: A3Config = A3Config()
+    label: str | None = None  # the name results carry, e.g. `a3:delta_scale=0.5`; default a3/a3-released
 
     @property
     def name(self) -> str:
+        if self.label:
+            return self.label
         return "a3-released" if self.config.verification == "released" else "a3"
 
     def init(self) -> tuple:
