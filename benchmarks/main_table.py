@@ -64,13 +64,15 @@ def main() -> None:
     parser.add_argument("--tasks", default=None, help="comma-separated (default: every registered task)")
     parser.add_argument("--out", default="benchmarks/results/main_table")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-timing", action="store_true",
+                        help="skip the per-decision latency (e.g. when other jobs share the device)")
     args = parser.parse_args()
     out = Path(args.out)
     tasks = args.tasks.split(",") if args.tasks else list(envs.names())
     for task in tasks:
         start = time.perf_counter()
         path = evaluate_task(task, SPECS, episodes=args.episodes, seed=args.seed,
-                             out_dir=out, progress=lambda line: None)
+                             out_dir=out, timing=not args.no_timing, progress=lambda line: None)
         plots.plot_results(path)
         print(f"{task}: {time.perf_counter() - start:.0f} s", flush=True)
     # The table covers every task with a results file in `out`, so it can be built in several runs.

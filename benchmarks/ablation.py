@@ -1,0 +1,65 @@
+"""A³ variants side by side on the same episodes: which part of the rule helps or hurts, per task.
+
+For each task: `evaluate_task(task, SPECS)` with strategy names that carry `A3Config` options
+(see `a3_jax.strategies.a3_config`), one results file per task under `--out`, and `ablation.md`,
+one row per task and one column per variant (success ± 95 % half-width, mean l*, calls/episode).
+The default variants separate the draft from the horizon: `a3:max_horizon=1` executes A³'s medoid
+draft one action a call, to compare with `fixed:1` (one random sample a call).
+
+    python benchmarks/ablation.py --tasks push,stack --episodes 1000 --out benchmarks/results/ablation
+"""
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+
+from a3_jax.eval import results
+from a3_jax.eval.evaluate import meta
+from a3_jax.eval.run import evaluate_task
+
+SPECS = "a3,a3:max_horizon=1,a3-released,a3:delta_scale=0.5,a3:delta_scale=1.5,fixed:1"
+
+
+def markdown(per_task: dict[str, list[dict]], specs: list[str], info: dict) -> str:
+    lines = ["# A³ ablation", "",
+             f"Device: {info['device']} ({info['platform']}), jax {info['jax']}, {info['date']}; "
+             f"{info['episodes']} episodes per cell, every variant on the same episodes. Cell: success "
+             "± 95 % half-width (Wilson) · mean l* · calls/episode. Produced by `python benchmarks/ablation.py`.",
+             "", "| task | " + " | ".join(f"`{s}`" for s in specs) + " |",
+             "| --- |" + " --- |" * len(specs)]
+    for task, rows in per_task.items():
+        by = {r["strategy"]: r for r in rows}
+        cells = [f"{100 * by[s]['success_rate']:.1f} ± {50 * (by[s]['ci95_high'] - by[s]['ci95_low']):.1f} · "
+                 f"{by[s]['mean_horizon']:.2f} · {by[s]['forward_calls']:.1f}" for s in specs]
+        lines.append(f"| {task} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--tasks", default="push,stack")
+    parser.add_argument("--specs", default=SPECS, help=f"comma-separated strategy names (default {SPECS})")
+    parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--out", default="benchmarks/results/ablation")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-timing", action="store_true",
+                        help="skip the per-decision latency (e.g. when other jobs share the device)")
+    args = parser.parse_args()
+    specs, out, per_task = args.specs.split(","), Path(args.out), {}
+    for task in args.tasks.split(","):
+        start = time.perf_counter()
+        path = evaluate_task(task, specs, episodes=args.episodes, seed=args.seed, out_dir=out, timing=not args.no_timing,
+                             trace_envs=0, progress=lambda line: None)
+        per_task[task] = results.read(path)["rows"]
+        print(f"{task}: {time.perf_counter() - start:.0f} s", flush=True)
+        info = meta(episodes=args.episodes, specs=specs)
+        (out / "ablation.md").write_text(markdown(per_task, specs, info))
+        (out / "ablation.json").write_text(json.dumps({"meta": info, "rows": per_task}, indent=1))
+    print((out / "ablation.md").read_text())
+
+
+if __name__ == "__main__":
+    main()
