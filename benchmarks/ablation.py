@@ -51,8 +51,8 @@ def main() -> None:
     specs, out, per_task = args.specs.split(","), Path(args.out), {}
     for task in args.tasks.split(","):
         start = time.perf_counter()
-        path = evaluate_task(task, specs, episodes=args.episodes, seed=args.seed, out_dir=out, timing=not args.no_timing,
-                             trace_envs=0, progress=lambda line: None)
+        path = evaluate_task(task, specs, episodes=args.episodes, seed=args.seed, out_dir=out,
+                             timing=not args.no_timing, trace_envs=0, progress=lambda line: None)
         per_task[task] = results.read(path)["rows"]
         print(f"{task}: {time.perf_counter() - start:.0f} s", flush=True)
         info = meta(episodes=args.episodes, specs=specs)
