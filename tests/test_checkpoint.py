@@ -2,14 +2,18 @@
 
 import functools
 import json
+import os
 import pickle
 import shutil
+import subprocess
+import sys
 
 import jax
 import numpy as np
 import pytest
 
 from a3_jax import cli, models, train
+from a3_jax.models import serialization
 from a3_jax.train import checkpoint as ckpt, chunks, state as state_lib
 from a3_jax.train.step import train_steps
 from tests import training_setup as setup
@@ -204,3 +208,19 @@ def test_fresh_run_refuses_a_used_directory(runs, tmp_path):
     directory, _ = copy_last(runs, tmp_path)
     with pytest.raises(train.CheckpointError, match="already holds checkpoints"):
         run(directory, STOP, resume=False)
+
+
+def test_arrays_written_on_another_device_topology_restore_here(tmp_path):
+    """A checkpoint saved on another machine (here: device 1 of 2) restores on this one (one device):
+    the bundled policies, written on a CPU, must load on a GPU."""
+    save = ("import jax, jax.numpy as jnp, sys\n"
+            "from a3_jax.models.serialization import save_tree\n"
+            "save_tree(sys.argv[1], {'w': jax.device_put(jnp.arange(6.0).reshape(2, 3), jax.devices()[1])})\n")
+    env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    out = subprocess.run([sys.executable, "-c", save, str(tmp_path / "arrays")], env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    like = {"w": np.zeros((2, 3), np.float32)}
+    restored = serialization.restore_tree(tmp_path / "arrays", serialization.abstract_tree(like))
+    np.testing.assert_array_equal(restored["w"], np.arange(6.0).reshape(2, 3))
+    assert restored["w"].devices() == {jax.devices()[0]}

@@ -48,8 +48,11 @@ def verify_checksums(tree: Any, expected: dict[str, str], where: PathLike) -> No
 
 
 def abstract_tree(tree: Any) -> Any:
-    """`jax.ShapeDtypeStruct`s for every leaf of `tree` (arrays or `jax.eval_shape` output)."""
-    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(np.shape(x), x.dtype), tree)
+    """`jax.ShapeDtypeStruct`s for every leaf of `tree` (arrays or `jax.eval_shape` output), placed on
+    this process's default device: a checkpoint written on one machine (a CPU, another GPU, more
+    devices) restores on any other, instead of orbax insisting on the writer's device topology."""
+    device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(np.shape(x), x.dtype, sharding=device), tree)
 
 
 def save_tree(path: PathLike, tree: Any) -> None:
