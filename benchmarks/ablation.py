@@ -2,7 +2,8 @@
 
 For each task: `evaluate_task(task, SPECS)` with strategy names that carry `A3Config` options
 (see `a3_jax.strategies.a3_config`), one results file per task under `--out`, and `ablation.md`,
-one row per task and one column per variant (success ± 95 % half-width, mean l*, calls/episode).
+one row per task with a results file for these variants under `--out` (so the table can be
+built over several runs; `--tasks ""` only rebuilds it), one column per variant (success ± 95 % half-width, mean l*, calls/episode).
 The default variants separate the draft from the horizon: `a3:max_horizon=1` executes A³'s medoid
 draft one action a call, to compare with `fixed:1` (one random sample a call).
 
@@ -16,9 +17,10 @@ from pathlib import Path
 
 import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
 
+from a3_jax import envs
 from a3_jax.eval import results
 from a3_jax.eval.evaluate import meta
-from a3_jax.eval.run import evaluate_task
+from a3_jax.eval.run import evaluate_task, results_name
 
 SPECS = "a3,a3:max_horizon=1,a3-released,a3:delta_scale=0.5,a3:delta_scale=1.5,fixed:1"
 
@@ -48,16 +50,18 @@ def main() -> None:
     parser.add_argument("--no-timing", action="store_true",
                         help="skip the per-decision latency (e.g. when other jobs share the device)")
     args = parser.parse_args()
-    specs, out, per_task = args.specs.split(","), Path(args.out), {}
-    for task in args.tasks.split(","):
+    specs, out = args.specs.split(","), Path(args.out)
+    for task in filter(None, args.tasks.split(",")):
         start = time.perf_counter()
-        path = evaluate_task(task, specs, episodes=args.episodes, seed=args.seed, out_dir=out,
-                             timing=not args.no_timing, trace_envs=0, progress=lambda line: None)
-        per_task[task] = results.read(path)["rows"]
+        evaluate_task(task, specs, episodes=args.episodes, seed=args.seed, out_dir=out,
+                      timing=not args.no_timing, trace_envs=0, progress=lambda line: None)
         print(f"{task}: {time.perf_counter() - start:.0f} s", flush=True)
-        info = meta(episodes=args.episodes, specs=specs)
-        (out / "ablation.md").write_text(markdown(per_task, specs, info))
-        (out / "ablation.json").write_text(json.dumps({"meta": info, "rows": per_task}, indent=1))
+    files = {task: out / f"{results_name(task, specs, None)}.json" for task in envs.names()}
+    per_task = {task: results.read(path)["rows"] for task, path in files.items() if path.exists()}
+    counts = sorted({r["episodes"] for rows in per_task.values() for r in rows})
+    info = meta(episodes=" / ".join(map(str, counts)), specs=specs)  # from the files, not this command
+    (out / "ablation.md").write_text(markdown(per_task, specs, info))
+    (out / "ablation.json").write_text(json.dumps({"meta": info, "rows": per_task}, indent=1))
     print((out / "ablation.md").read_text())
 
 
