@@ -173,3 +173,7 @@ def test_a3_options_in_strategy_names_set_the_config_and_name_the_results():
         strategies.parse("a3:bonus_action=1", policy)
     with pytest.raises(ValueError, match="delta_scale must be > 0"):
         strategies.parse("a3:delta_scale=0", policy)
+    with pytest.raises(ValueError, match="max_horizon must be in 1…5"):
+        strategies.parse("a3:max_horizon=6", policy)
+    with pytest.raises(ValueError, match="min_horizon must be in 1…5"):
+        strategies.parse("a3:min_horizon=6:max_horizon=none", policy)

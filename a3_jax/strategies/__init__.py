@@ -10,7 +10,8 @@ from a3_jax.strategies.fixed import Fixed, FixedState, grid_states, sample_chunk
 
 CHOICES = ("a3", "a3-released", "a3:FIELD=VALUE[:FIELD=VALUE…]", "fixed:L (L in 1…H)", "fixed-grid")
 # A3Config fields that a strategy name may set (action_scale is the task's, not an experiment's).
-OVERRIDABLE = tuple(f.name for f in dataclasses.fields(A3Config) if f.name not in ("action_scale", "num_steps"))
+OVERRIDABLE = tuple(f.name for f in dataclasses.fields(A3Config)
+                    if f.name not in ("action_scale", "num_steps"))
 
 
 def _value(field: str, text: str, default):
@@ -55,7 +56,11 @@ def parse(spec: str, policy: FlowPolicy, num_steps: int = 10) -> Strategy:
     """
     h = policy.horizon
     if spec.split(":")[0] in ("a3", "a3-released"):
-        return A3(policy, a3_config(spec, num_steps), spec)
+        config = a3_config(spec, num_steps)
+        for name in ("min_horizon", "max_horizon"):  # before any compilation, not at trace time
+            if (getattr(config, name) or 0) > h:
+                raise ValueError(f"{name} must be in 1…{h} (the policy's H), got {getattr(config, name)}")
+        return A3(policy, config, spec)
     if spec == "fixed-grid":
         return Fixed(policy, None, num_steps)
     if spec.startswith("fixed:"):
@@ -66,5 +71,5 @@ def parse(spec: str, policy: FlowPolicy, num_steps: int = 10) -> Strategy:
     raise ValueError(f"unknown strategy {spec!r}; valid: {', '.join(CHOICES)}")
 
 
-__all__ = ["A3", "CHOICES", "OVERRIDABLE", "a3_config", "Fixed", "FixedState", "SampleInfo", "Strategy", "grid_states", "parse",
-           "sample_chunk"]
+__all__ = ["A3", "CHOICES", "OVERRIDABLE", "a3_config", "Fixed", "FixedState", "SampleInfo", "Strategy",
+           "grid_states", "parse", "sample_chunk"]
