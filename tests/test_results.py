@@ -72,3 +72,19 @@ def test_plots_are_drawn(tmp_path):
     made = plots.plot_results(path)
     assert len(made) == 3 and all(p.exists() and p.stat().st_size > 1000 for p in made)
     print(results.table(rows))
+
+
+def test_every_adaptive_strategy_is_drawn_and_option_names_make_plain_file_names(tmp_path, monkeypatch):
+    names = ["a3", "a3-released", "a3:delta_scale=0.5", "a3:max_horizon=1", "a3:num_samples=16"]
+    rows = [results.summarize(stats(wins=5), "fixed:1", task="push")]
+    rows += [results.summarize(stats(wins=w), name, task="push") for w, name in enumerate(names, 3)]
+    trace = {"env_ids": [0], "horizon": np.tile([3, 0, 0], (1, 10)), "phase": np.zeros((1, 30), int),
+             "active": np.ones((1, 30), bool)}
+    path = results.write(tmp_path / "res.json", {"task": "push", "horizon": 5}, rows,
+                         {"a3:delta_scale=0.5": trace})
+    legends = []
+    monkeypatch.setattr(plots.plt, "close", lambda fig: legends.append(
+        [t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()]))
+    made = plots.plot_results(path)
+    assert all(any(text.startswith(name + " (") for text in legends[0]) for name in names)
+    assert (tmp_path / "res_a3-delta_scale-0.5_episode.png") in made

@@ -1,6 +1,7 @@
 """The figures people look at, from a results file: the success/forward-calls trade-off, committed
 horizon over an episode with contact phases marked, and the horizon histogram."""
 
+import re
 from pathlib import Path
 
 import matplotlib
@@ -32,7 +33,9 @@ def tradeoff(rows: list[dict], path: Path, title: str = "") -> Path:
         for r, xi, yi in zip(fixed, x, y):
             ax.annotate(str(_fixed_horizon(r)), (xi, yi), textcoords="offset points", xytext=(4, 4),
                         fontsize=8, color="tab:gray")
-    for r, color in zip((r for r in rows if not _fixed_horizon(r)), ("tab:red", "tab:blue", "tab:green")):
+    adaptive_colors = [c for i, c in enumerate(plt.get_cmap("tab10").colors) if i != 7]  # 7 is the grey
+    for i, r in enumerate(r for r in rows if not _fixed_horizon(r)):
+        color = adaptive_colors[(i + 3) % len(adaptive_colors)]  # red first, as A³ always was
         ax.errorbar([r["forward_calls"]], [100 * r["success_rate"]],
                     yerr=[[100 * (r["success_rate"] - r["ci95_low"])], [100 * (r["ci95_high"] - r["success_rate"])]],
                     marker="*", markersize=14, color=color, capsize=3,
@@ -112,7 +115,7 @@ def plot_results(path: str | Path, out_dir: str | Path | None = None) -> list[Pa
     if any(not _fixed_horizon(r) for r in rows):
         made.append(horizon_histogram(rows, out / f"{stem}_horizons.png", f"{name}: committed horizons"))
     for strategy, trace in payload.get("traces", {}).items():
-        made.append(horizon_over_episode(trace, payload["meta"]["horizon"],
-                                         out / f"{stem}_{strategy}_episode.png",
+        safe = re.sub(r"[^A-Za-z0-9_.+-]", "-", strategy)  # e.g. a3:delta_scale=0.5
+        made.append(horizon_over_episode(trace, payload["meta"]["horizon"], out / f"{stem}_{safe}_episode.png",
                                          f"{name}: {strategy} horizon over an episode"))
     return made
