@@ -114,6 +114,14 @@ class A3Config:
         return cls(**{"consensus": "mahalanobis", "verification": "released", "bonus_action": True,
                       **overrides})
 
+    def max_horizon_for(self, horizon: int) -> int:
+        """The effective max horizon for a policy of chunk length H; ValueError if a bound exceeds H."""
+        max_horizon = horizon if self.max_horizon is None else self.max_horizon
+        for name, value in (("min_horizon", self.min_horizon), ("max_horizon", max_horizon)):
+            if value > horizon:
+                raise ValueError(f"{name} must be in 1…{horizon} (the policy's H), got {value}")
+        return max_horizon
+
     def num_queries(self, horizon: int) -> int:
         """Verification queries per decision: 2H (paper) or 2(H − 1) (released)."""
         return 2 * (horizon - (self.verification == "released"))
@@ -166,11 +174,7 @@ def _check_call(policy: FlowPolicy, config: A3Config, verifier: FlowPolicy | Non
     h, a = policy.horizon, policy.action_dim
     if not (isinstance(h, int) and isinstance(a, int) and h >= 1 and a >= 1):
         raise ValueError(f"policy.horizon and policy.action_dim must be positive ints, got {h}, {a}")
-    max_horizon = h if config.max_horizon is None else config.max_horizon
-    if max_horizon > h:
-        raise ValueError(f"max_horizon ({max_horizon}) exceeds the policy's horizon H={h}")
-    if config.min_horizon > h:
-        raise ValueError(f"min_horizon ({config.min_horizon}) exceeds the policy's horizon H={h}")
+    max_horizon = config.max_horizon_for(h)
     if config.gripper_dims >= a:
         raise ValueError(f"gripper_dims ({config.gripper_dims}) leaves no continuous dims of A={a}")
     if config.action_scale is not None and len(config.action_scale) != a:

@@ -18,9 +18,9 @@ import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
 import jax
 
 from a3_jax import envs
-from a3_jax.eval import plots, results
+from a3_jax.eval import plots
 from a3_jax.eval.evaluate import best_fixed, meta
-from a3_jax.eval.run import evaluate_task, results_name
+from a3_jax.eval.run import evaluate_task, results_present
 
 SPECS = ["a3", "fixed-grid"]
 
@@ -75,9 +75,7 @@ def main() -> None:
                              out_dir=out, timing=not args.no_timing, progress=lambda line: None)
         plots.plot_results(path)
         print(f"{task}: {time.perf_counter() - start:.0f} s", flush=True)
-    # The table covers every task with a results file in `out`, so it can be built in several runs.
-    per_task = {task: results.read(out / f"{results_name(task, SPECS, None)}.json")["rows"]
-                for task in envs.names() if (out / f"{results_name(task, SPECS, None)}.json").exists()}
+    per_task = results_present(out, SPECS)
     info = meta(episodes=args.episodes)
     (out / "main_table.md").write_text(markdown(per_task, info))
     (out / "main_table.json").write_text(json.dumps({"meta": info, "rows": per_task}, indent=1))

@@ -45,8 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     data_dirs = {}
     for task in tasks:
         given = [pathlib.Path(args.data_root) / task] if args.data_root else None
+        data_dirs[task] = given[0] if given else work / task / "data" / task
         if args.no_single:
-            data_dirs[task] = given[0] if given else work / task / "data" / task
             if not (data_dirs[task] / "meta.json").is_file():
                 recipe.collect_demos(task, args.episodes, args.seed, data_dirs[task])
             continue
@@ -54,7 +54,6 @@ def main(argv: list[str] | None = None) -> int:
             [task], out=work / task, steps=args.steps, data_dirs=given, model_preset=args.preset,
             seed=args.seed, num_episodes=args.episodes, batch_size=args.batch_size,
             progress=not args.no_progress, policy_dir=root / task, record=command)
-        data_dirs[task] = given[0] if given else work / task / "data" / task
         print(f"{task}: val loss {metrics['final_val_loss']:.4f} -> {directory}")
     if not args.no_multi and len(tasks) > 1:
         steps = args.multi_steps or (args.steps or recipe.PRESET_TRAINING[args.preset]["steps"]) * len(tasks)

@@ -163,17 +163,10 @@ def test_a3_options_in_strategy_names_set_the_config_and_name_the_results():
     released = strategies.parse("a3-released:bonus_action=false", policy).config
     assert released == A3Config.released(bonus_action=False)
     assert strategies.parse("a3:max_horizon=none", policy).config.max_horizon is None
-    with pytest.raises(ValueError, match="FIELD one of num_samples"):
-        strategies.parse("a3:K=16", policy)
-    with pytest.raises(ValueError, match="FIELD=VALUE"):
-        strategies.parse("a3:delta_scale", policy)
-    with pytest.raises(ValueError, match="takes a float"):
-        strategies.parse("a3:delta_scale=big", policy)
-    with pytest.raises(ValueError, match="true/false"):
-        strategies.parse("a3:bonus_action=1", policy)
-    with pytest.raises(ValueError, match="delta_scale must be > 0"):
-        strategies.parse("a3:delta_scale=0", policy)
-    with pytest.raises(ValueError, match="max_horizon must be in 1…5"):
-        strategies.parse("a3:max_horizon=6", policy)
-    with pytest.raises(ValueError, match="min_horizon must be in 1…5"):
-        strategies.parse("a3:min_horizon=6:max_horizon=none", policy)
+    rejected = [("a3:K=16", "FIELD one of num_samples"), ("a3:delta_scale", "FIELD=VALUE"),
+                ("a3:delta_scale=big", "takes a float"), ("a3:bonus_action=1", "true/false"),
+                ("a3:delta_scale=0", "delta_scale must be > 0"), ("a3:max_horizon=6", "max_horizon must be in 1…5"),
+                ("a3:min_horizon=6:max_horizon=none", "min_horizon must be in 1…5")]
+    for spec, message in rejected:
+        with pytest.raises(ValueError, match=message):
+            strategies.parse(spec, policy)

@@ -1,7 +1,6 @@
 """The figures people look at, from a results file: the success/forward-calls trade-off, committed
 horizon over an episode with contact phases marked, and the horizon histogram."""
 
-import re
 from pathlib import Path
 
 import matplotlib
@@ -115,7 +114,7 @@ def plot_results(path: str | Path, out_dir: str | Path | None = None) -> list[Pa
     if any(not _fixed_horizon(r) for r in rows):
         made.append(horizon_histogram(rows, out / f"{stem}_horizons.png", f"{name}: committed horizons"))
     for strategy, trace in payload.get("traces", {}).items():
-        safe = re.sub(r"[^A-Za-z0-9_.+-]", "-", strategy)  # e.g. a3:delta_scale=0.5
-        made.append(horizon_over_episode(trace, payload["meta"]["horizon"], out / f"{stem}_{safe}_episode.png",
+        made.append(horizon_over_episode(trace, payload["meta"]["horizon"],
+                                         out / f"{stem}_{results.file_safe(strategy)}_episode.png",
                                          f"{name}: {strategy} horizon over an episode"))
     return made

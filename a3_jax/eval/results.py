@@ -10,6 +10,7 @@ import io
 import json
 import math
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -61,6 +62,11 @@ def split_by(stats: EpisodeStats, groups: np.ndarray) -> dict[int, EpisodeStats]
     groups = np.asarray(groups)
     return {int(g): EpisodeStats(*(np.asarray(x)[groups == g] for x in stats))
             for g in np.unique(groups)}
+
+
+def file_safe(name: str) -> str:
+    """`name` with every character outside `A-Za-z0-9_.+-` replaced by `-` (e.g. `a3:delta_scale=0.5`)."""
+    return re.sub(r"[^A-Za-z0-9_.+-]", "-", name)
 
 
 def with_latency(row: dict, latency_s: float | None) -> dict:

@@ -1,6 +1,5 @@
 """`a3 eval` and `a3 demo` as library calls: evaluate a task, print the table, write the files."""
 
-import re
 from pathlib import Path
 
 import jax
@@ -13,7 +12,16 @@ from a3_jax.eval.tasks import load_task
 def results_name(task: str, specs: list[str], perturb: str | None) -> str:
     """A file stem naming what was run, e.g. `push_dynamic__noise-0.02__a3+fixed-grid`."""
     parts = [task] + ([perturb] if perturb else []) + ["+".join(specs)]
-    return "__".join(re.sub(r"[^A-Za-z0-9_.+-]", "-", p) for p in parts)
+    return "__".join(results.file_safe(p) for p in parts)
+
+
+def results_present(out_dir: str | Path, specs: list[str]) -> dict[str, list[dict]]:
+    """The rows of every task's `specs` results file under `out_dir` (tasks in registry order), so a
+    table can be built over several runs."""
+    from a3_jax import envs
+
+    paths = {task: Path(out_dir) / f"{results_name(task, specs, None)}.json" for task in envs.names()}
+    return {task: results.read(path)["rows"] for task, path in paths.items() if path.exists()}
 
 
 def evaluate_task(task: str, specs: list[str], *, episodes: int, seed: int = 0,

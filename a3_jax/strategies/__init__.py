@@ -36,14 +36,13 @@ def a3_config(spec: str, num_steps: int = 10) -> A3Config:
     """
     base, *pairs = spec.split(":")
     make = A3Config.released if base == "a3-released" else A3Config
-    defaults = {f.name: getattr(A3Config(), f.name) for f in dataclasses.fields(A3Config)}
     overrides = {}
     for pair in pairs:
         field, sep, text = pair.partition("=")
         if not sep or field not in OVERRIDABLE:
             raise ValueError(f"bad A³ option {pair!r} in {spec!r}; write FIELD=VALUE with FIELD one of "
                              f"{', '.join(OVERRIDABLE)}")
-        overrides[field] = _value(field, text, defaults[field])
+        overrides[field] = _value(field, text, getattr(A3Config(), field))
     return make(num_steps=num_steps, **overrides)
 
 
@@ -57,9 +56,7 @@ def parse(spec: str, policy: FlowPolicy, num_steps: int = 10) -> Strategy:
     h = policy.horizon
     if spec.split(":")[0] in ("a3", "a3-released"):
         config = a3_config(spec, num_steps)
-        for name in ("min_horizon", "max_horizon"):  # before any compilation, not at trace time
-            if (getattr(config, name) or 0) > h:
-                raise ValueError(f"{name} must be in 1…{h} (the policy's H), got {getattr(config, name)}")
+        config.max_horizon_for(h)  # fails here, before any compilation, rather than at trace time
         return A3(policy, config, spec)
     if spec == "fixed-grid":
         return Fixed(policy, None, num_steps)
