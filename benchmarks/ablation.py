@@ -17,7 +17,6 @@ from pathlib import Path
 
 import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
 
-from a3_jax.eval.evaluate import meta
 from a3_jax.eval.run import evaluate_task, results_present
 
 SPECS = "a3,a3:max_horizon=1,a3-released,a3:delta_scale=0.5,a3:delta_scale=1.5,fixed:1"
@@ -54,9 +53,8 @@ def main() -> None:
         evaluate_task(task, specs, episodes=args.episodes, seed=args.seed, out_dir=out,
                       timing=not args.no_timing, trace_envs=0, progress=lambda line: None)
         print(f"{task}: {time.perf_counter() - start:.0f} s", flush=True)
-    per_task = results_present(out, specs)
-    counts = sorted({r["episodes"] for rows in per_task.values() for r in rows})
-    info = meta(episodes=" / ".join(map(str, counts)), specs=specs)  # from the files, not this command
+    per_task, info = results_present(out, specs)
+    info["specs"] = specs
     (out / "ablation.md").write_text(markdown(per_task, specs, info))
     (out / "ablation.json").write_text(json.dumps({"meta": info, "rows": per_task}, indent=1))
     print((out / "ablation.md").read_text())

@@ -4,7 +4,9 @@
         [--tasks pick_place ...] [--batch-sizes 1 2 4 ... 32768] [--steps 20]
 
 For every task and batch size: `jit(scan(vmap(step)))` over --steps control steps, warm-up, then the
-median of --repeats timed calls (`a3_jax.envs.throughput.mjx_throughput`); in the same run, plain
+median of --repeats timed calls (`a3_jax.envs.throughput`). A task's batch sizes are compiled ahead
+of time in parallel threads (--compile-workers), then timed one after another with the device to
+themselves, so compiling never overlaps a timed call. In the same run, plain
 MuJoCo (`mujoco.mj_step` in a Python loop, same scene and substeps) on one environment. The results
 file is rewritten after every measurement, so a run cut short keeps what it measured; with --merge
 the tasks measured are added to (or replace those in) an existing file of the same device, so a long
@@ -15,6 +17,7 @@ import argparse
 import json
 import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
 
@@ -33,6 +36,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--cpu-steps", type=int, default=500, help="control steps of the CPU MuJoCo loop (0: skip)")
     parser.add_argument("--merge", action="store_true", help="add to an existing --out of the same device")
+    parser.add_argument("--compile-workers", type=int, default=os.cpu_count(),
+                        help="threads compiling a task's batch sizes (default: one per CPU core)")
     args = parser.parse_args()
 
     device = throughput.device_description()
@@ -59,8 +64,13 @@ def main() -> None:
             cpu = throughput.cpu_mujoco_throughput(env, args.cpu_steps)
             results["cpu_mujoco"][name] = cpu
             print(f"{name:12s} CPU MuJoCo        {cpu['steps_per_s']:12.0f} steps/s", flush=True)
-        for batch in sizes:
-            r = throughput.mjx_throughput(env, batch, args.steps, args.repeats)
+        start = time.perf_counter()
+        with ThreadPoolExecutor(max(1, args.compile_workers)) as pool:
+            compiled = list(pool.map(lambda b: throughput.compile_mjx_rollout(env, b, args.steps), sizes))
+        print(f"{name:12s} compiled {len(sizes)} batch sizes in {time.perf_counter() - start:.0f} s", flush=True)
+        for rollout in compiled:
+            batch = rollout.batch_size
+            r = throughput.time_mjx_rollout(rollout, args.repeats)
             kept = [old for old in results["mjx"][name] if old["batch_size"] != batch]
             results["mjx"][name] = sorted(kept + [r], key=lambda x: x["batch_size"])
             best = max(results["mjx"][name], key=lambda x: x["steps_per_s"])

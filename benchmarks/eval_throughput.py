@@ -1,9 +1,10 @@
 """Environment steps per second with the policy in the loop, and the harness's compute waste.
 
 For each strategy (fixed:1, fixed:H, a3 by default) and batch size N: one whole-episode rollout of
-N environments of the task with its bundled policy, compiled first (a separate, untimed run), then
-timed on fresh episodes. The results file is rewritten after every row. Reported: simulated env-steps/s (N·T per wall second), executed env-steps/s
-(steps of still-running episodes), decisions/s, and the waste ratio `spent/needed` of policy lanes
+N environments of the task with its bundled policy. All rollouts are compiled ahead of time in
+parallel threads, then each is run once untimed and once timed on fresh episodes, one at a time.
+The results file is rewritten after every row. Reported: simulated env-steps/s (N·T per wall
+second), executed env-steps/s (steps of still-running episodes), decisions/s, and the waste ratio `spent/needed` of policy lanes
 (the harness serves decisions in batches of `capacity`; 1.0 = no padding).
 
     python benchmarks/eval_throughput.py --batch-sizes 1024,8192,32768 --out benchmarks/results/eval_throughput.json
@@ -11,7 +12,9 @@ timed on fresh episodes. The results file is rewritten after every row. Reported
 
 import argparse
 import json
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
@@ -24,14 +27,22 @@ from a3_jax.eval.rollout import compiled_rollout, initial_states
 from a3_jax.eval.tasks import load_task
 
 
-def measure(setup, spec: str, num_envs: int, capacity: int | None) -> dict:
+def compile_rollout(setup, spec: str, num_envs: int, capacity: int | None):
+    """(spec, N, compiled rollout, strategy state, compile seconds); runs nothing on the device."""
     strategy = strategies.parse(spec, setup.policy)
-    run = compiled_rollout(setup.env, strategy, num_envs, capacity, setup.observe)
     ids = np.arange(num_envs, dtype=np.int32)
     state = initial_states(strategy, num_envs)
     start = time.perf_counter()
+    run = compiled_rollout(setup.env, strategy, num_envs, capacity, setup.observe).lower(
+        setup.params, jax.random.key(0), ids, ids, state).compile()
+    return spec, num_envs, run, state, time.perf_counter() - start
+
+
+def measure(setup, compiled, capacity: int | None) -> dict:
+    """Runs a compiled rollout once untimed (first-run allocation), then once timed on fresh episodes."""
+    spec, num_envs, run, state, compile_s = compiled
+    ids = np.arange(num_envs, dtype=np.int32)
     jax.block_until_ready(run(setup.params, jax.random.key(0), ids, ids, state))
-    compile_s = time.perf_counter() - start
     start = time.perf_counter()
     out = jax.block_until_ready(run(setup.params, jax.random.key(1), ids, ids, state))
     wall = time.perf_counter() - start
@@ -39,7 +50,7 @@ def measure(setup, spec: str, num_envs: int, capacity: int | None) -> dict:
     executed = int(np.sum(out.stats.steps))
     decisions = int(np.sum(out.stats.decisions))
     return {"strategy": spec, "num_envs": num_envs, "capacity": capacity, "episode_steps": steps,
-            "compile_and_first_run_s": compile_s, "wall_s": wall,
+            "compile_s": compile_s, "wall_s": wall,
             "sim_steps_per_s": num_envs * steps / wall, "executed_steps_per_s": executed / wall,
             "decisions_per_s": decisions / wall, "success_rate": float(np.mean(out.stats.success)),
             "mean_horizon": float(np.sum(out.stats.horizon_sum)) / max(decisions, 1),
@@ -54,6 +65,8 @@ def main() -> None:
     parser.add_argument("--batch-sizes", default=None, help="default: 1024,8192,32768 (GPU) or 16,64 (CPU)")
     parser.add_argument("--capacity", type=int, default=None, help="decisions per policy batch (default: N/32)")
     parser.add_argument("--out", default="benchmarks/results/eval_throughput.json")
+    parser.add_argument("--compile-workers", type=int, default=os.cpu_count(),
+                        help="threads compiling the rollouts ahead of timing (default: one per CPU core)")
     args = parser.parse_args()
     setup = load_task(args.task)
     on_cpu = jax.devices()[0].platform == "cpu"
@@ -61,17 +74,20 @@ def main() -> None:
     specs = (args.strategies or f"fixed:1,fixed:{setup.policy.horizon},a3").split(",")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    configs = [(spec, n) for n in sizes for spec in specs]  # size-major: a run cut short keeps the small sizes
+    start = time.perf_counter()
+    with ThreadPoolExecutor(max(1, args.compile_workers)) as pool:
+        compiled = list(pool.map(lambda c: compile_rollout(setup, *c, args.capacity), configs))
+    print(f"compiled {len(configs)} rollouts in {time.perf_counter() - start:.0f} s", flush=True)
     rows = []
-    for n in sizes:  # size-major and rewritten after every row, so a run cut short keeps what it measured
-        for spec in specs:
-            row = measure(setup, spec, n, args.capacity)
-            rows.append(row)
-            print(f"{spec:>9} N={n:>6}: {row['sim_steps_per_s']:>12,.0f} env-steps/s "
-                  f"({row['executed_steps_per_s']:>12,.0f} executed), {row['decisions_per_s']:>10,.0f} "
-                  f"decisions/s, waste {row['waste']:.3f}, compile {row['compile_and_first_run_s']:.0f} s",
-                  flush=True)
-            out.write_text(json.dumps({"meta": meta(task=args.task, policy=setup.policy_name), "rows": rows},
-                                      indent=1))
+    for c in compiled:  # timed one at a time, nothing compiling; the file is rewritten after every row
+        row = measure(setup, c, args.capacity)
+        rows.append(row)
+        print(f"{row['strategy']:>9} N={row['num_envs']:>6}: {row['sim_steps_per_s']:>12,.0f} env-steps/s "
+              f"({row['executed_steps_per_s']:>12,.0f} executed), {row['decisions_per_s']:>10,.0f} "
+              f"decisions/s, waste {row['waste']:.3f}, compile {row['compile_s']:.0f} s", flush=True)
+        out.write_text(json.dumps({"meta": meta(task=args.task, policy=setup.policy_name), "rows": rows},
+                                  indent=1))
     print(f"wrote {out}")
 
 

@@ -7,6 +7,9 @@ several runs), the best fixed horizon (chosen per task, as the paper's grid sear
 and the verdict: A³ wins or loses when the 95 % intervals do not overlap, else it ties.
 
     python benchmarks/main_table.py --episodes 1000 --out benchmarks/results/main_table
+
+The header's device, jax and dates come from the results files, so `--table-only` rebuilds the table
+and plots anywhere from files measured elsewhere (e.g. parts run in parallel on a GPU).
 """
 
 import argparse
@@ -19,8 +22,8 @@ import jax
 
 from a3_jax import envs
 from a3_jax.eval import plots
-from a3_jax.eval.evaluate import best_fixed, meta
-from a3_jax.eval.run import evaluate_task, results_present
+from a3_jax.eval.evaluate import best_fixed
+from a3_jax.eval.run import evaluate_task, results_name, results_present
 
 SPECS = ["a3", "fixed-grid"]
 
@@ -66,17 +69,21 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-timing", action="store_true",
                         help="skip the per-decision latency (e.g. when other jobs share the device)")
+    parser.add_argument("--table-only", action="store_true",
+                        help="evaluate nothing: rebuild the table and plots from the results files under --out")
     args = parser.parse_args()
     out = Path(args.out)
-    tasks = args.tasks.split(",") if args.tasks else list(envs.names())
+    tasks = [] if args.table_only else args.tasks.split(",") if args.tasks else list(envs.names())
     for task in tasks:
         start = time.perf_counter()
         path = evaluate_task(task, SPECS, episodes=args.episodes, seed=args.seed,
                              out_dir=out, timing=not args.no_timing, progress=lambda line: None)
         plots.plot_results(path)
         print(f"{task}: {time.perf_counter() - start:.0f} s", flush=True)
-    per_task = results_present(out, SPECS)
-    info = meta(episodes=args.episodes)
+    per_task, info = results_present(out, SPECS)
+    if args.table_only:
+        for task in per_task:
+            plots.plot_results(out / f"{results_name(task, SPECS, None)}.json")
     (out / "main_table.md").write_text(markdown(per_task, info))
     (out / "main_table.json").write_text(json.dumps({"meta": info, "rows": per_task}, indent=1))
     print((out / "main_table.md").read_text())

@@ -88,3 +88,19 @@ def test_every_adaptive_strategy_is_drawn_and_option_names_make_plain_file_names
     made = plots.plot_results(path)
     assert all(any(text.startswith(name + " (") for text in legends[0]) for name in names)
     assert (tmp_path / "res_a3-delta_scale-0.5_episode.png") in made
+
+
+def test_tables_take_provenance_from_the_results_files_not_the_building_machine(tmp_path):
+    from a3_jax.eval.run import merged_meta, results_name, results_present
+
+    rows = [{"strategy": "a3", "success_rate": 1.0}]
+    for task, device, date in [("reach", "NVIDIA H100 80GB HBM3", "2026-01-02 10:00:00"),
+                               ("push", "NVIDIA H200", "2026-01-01 09:00:00")]:
+        meta = {"device": device, "platform": "gpu", "jax": "0.11.2", "a3_jax": "0.1.0", "episodes": 1000,
+                "date": date}
+        results.write(tmp_path / f"{results_name(task, ['a3'], None)}.json", meta, rows, None)
+    per_task, info = results_present(tmp_path, ["a3"])
+    assert list(per_task) == ["reach", "push"]  # registry order
+    assert info["device"] == "NVIDIA H100 80GB HBM3 / NVIDIA H200" and info["platform"] == "gpu"
+    assert info["episodes"] == "1000" and info["date"] == "2026-01-01 09:00:00 … 2026-01-02 10:00:00"
+    assert merged_meta([{"date": "d"}])["date"] == "d" and results_present(tmp_path / "none", ["a3"]) == ({}, merged_meta([]))

@@ -1,11 +1,14 @@
 """Environment throughput: batched MJX control steps per second, and plain CPU MuJoCo for comparison.
 
 `mjx_throughput` times `jit(scan(vmap(env.step)))` over `steps` control steps (uniform random actions)
-after a warm-up call, `block_until_ready`, median of `repeats`. `cpu_mujoco_throughput` runs the same
+after a warm-up call, `block_until_ready`, median of `repeats`; it is `compile_mjx_rollout` (ahead of
+time, device idle) then `time_mjx_rollout`, split so a benchmark can compile many configurations in
+parallel and time them one at a time. `cpu_mujoco_throughput` runs the same
 scene and options with `mujoco.mj_step` in a Python loop, prescribing the hand exactly as
 `ManipulationEnv._simulate` does (same substeps), one environment at a time.
 """
 
+import dataclasses
 import statistics
 import time
 
@@ -16,25 +19,31 @@ import numpy as np
 from a3_jax.envs import base, render
 
 
-def mjx_throughput(env, batch_size: int, steps: int = 20, repeats: int = 5, seed: int = 0) -> dict:
-    """Times `steps` batched control steps of `env` on the default device.
+@dataclasses.dataclass(frozen=True)
+class CompiledRollout:
+    """A batched random-action rollout of `env`, compiled ahead of time (see `compile_mjx_rollout`)."""
 
-    Args:
-      env: an environment.
-      batch_size: number of parallel environments.
-      steps: control steps per timed call (one `lax.scan`).
-      repeats: timed calls; the median is reported.
-      seed: PRNG seed of the initial states and actions.
+    env: object
+    batch_size: int
+    steps: int
+    seed: int
+    reset: object  # compiled: keys (B,) -> states
+    run: object  # compiled: (states, key) -> states after `steps` control steps
+    compile_s: float
 
-    Returns:
-      {"batch_size", "steps", "compile_s" (first call, compile included), "median_s", "min_s",
-       "steps_per_s" (control steps), "physics_steps_per_s"}.
+
+def compile_mjx_rollout(env, batch_size: int, steps: int = 20, seed: int = 0) -> CompiledRollout:
+    """Lowers and compiles `jit(vmap(reset))` and `jit(scan(vmap(step)))` for `batch_size` environments.
+
+    Runs nothing on the device, so it may run in a thread while another thread times a rollout
+    (the benchmark compiles its configurations in parallel; tracing holds the GIL, compiling does not).
     """
     key = jax.random.PRNGKey(seed)
     keys = jax.random.split(key, batch_size)
-    states = jax.jit(jax.vmap(env.reset))(keys)
+    start = time.perf_counter()
+    reset = jax.jit(jax.vmap(env.reset)).lower(keys).compile()
+    states = jax.eval_shape(jax.vmap(env.reset), keys)
 
-    @jax.jit
     def run(states, key):
         def body(states, k):
             actions = jax.random.uniform(k, (batch_size, env.action_dim), minval=-1.0, maxval=1.0)
@@ -43,26 +52,52 @@ def mjx_throughput(env, batch_size: int, steps: int = 20, repeats: int = 5, seed
         states, _ = jax.lax.scan(body, states, jax.random.split(key, steps))
         return states
 
-    start = time.perf_counter()
-    jax.block_until_ready(run(states, key))
-    compile_s = time.perf_counter() - start
+    run = jax.jit(run).lower(states, key).compile()
+    return CompiledRollout(env, batch_size, steps, seed, reset, run, time.perf_counter() - start)
+
+
+def time_mjx_rollout(rollout: CompiledRollout, repeats: int = 5) -> dict:
+    """Times a compiled rollout: one warm-up call, then the median of `repeats` calls (`block_until_ready`).
+
+    Returns:
+      {"batch_size", "steps", "compile_s" (lowering and compiling), "median_s", "min_s",
+       "steps_per_s" (control steps), "physics_steps_per_s"}.
+    """
+    key = jax.random.PRNGKey(rollout.seed)
+    states = rollout.reset(jax.random.split(key, rollout.batch_size))
+    jax.block_until_ready(rollout.run(states, key))
     times = []
     for r in range(repeats):
         k = jax.random.fold_in(key, r + 1)
         start = time.perf_counter()
-        jax.block_until_ready(run(states, k))
+        jax.block_until_ready(rollout.run(states, k))
         times.append(time.perf_counter() - start)
     median = statistics.median(times)
-    rate = batch_size * steps / median
+    rate = rollout.batch_size * rollout.steps / median
     return {
-        "batch_size": batch_size,
-        "steps": steps,
-        "compile_s": compile_s,
+        "batch_size": rollout.batch_size,
+        "steps": rollout.steps,
+        "compile_s": rollout.compile_s,
         "median_s": median,
         "min_s": min(times),
         "steps_per_s": rate,
-        "physics_steps_per_s": rate * env.substeps,
+        "physics_steps_per_s": rate * rollout.env.substeps,
     }
+
+
+def mjx_throughput(env, batch_size: int, steps: int = 20, repeats: int = 5, seed: int = 0) -> dict:
+    """Times `steps` batched control steps of `env` on the default device (uniform random actions).
+
+    Args:
+      env: an environment.
+      batch_size: number of parallel environments.
+      steps: control steps per timed call (one `lax.scan`).
+      repeats: timed calls; the median is reported.
+      seed: PRNG seed of the initial states and actions.
+
+    Returns: `time_mjx_rollout`'s dict.
+    """
+    return time_mjx_rollout(compile_mjx_rollout(env, batch_size, steps, seed), repeats)
 
 
 def cpu_step(env, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray) -> None:
@@ -124,4 +159,5 @@ def batch_sizes_up_to(limit: int) -> list[int]:
     return [2**i for i in range(int(np.log2(limit)) + 1)]
 
 
-__all__ = ["batch_sizes_up_to", "cpu_mujoco_throughput", "cpu_step", "device_description", "mjx_throughput"]
+__all__ = ["CompiledRollout", "batch_sizes_up_to", "compile_mjx_rollout", "cpu_mujoco_throughput", "cpu_step",
+           "device_description", "mjx_throughput", "time_mjx_rollout"]

@@ -15,13 +15,28 @@ def results_name(task: str, specs: list[str], perturb: str | None) -> str:
     return "__".join(results.file_safe(p) for p in parts)
 
 
-def results_present(out_dir: str | Path, specs: list[str]) -> dict[str, list[dict]]:
+def results_present(out_dir: str | Path, specs: list[str]) -> tuple[dict[str, list[dict]], dict]:
     """The rows of every task's `specs` results file under `out_dir` (tasks in registry order), so a
-    table can be built over several runs."""
+    table can be built over several runs, and their provenance merged (`merged_meta`)."""
     from a3_jax import envs
 
     paths = {task: Path(out_dir) / f"{results_name(task, specs, None)}.json" for task in envs.names()}
-    return {task: results.read(path)["rows"] for task, path in paths.items() if path.exists()}
+    files = {task: results.read(path) for task, path in paths.items() if path.exists()}
+    return {task: f["rows"] for task, f in files.items()}, merged_meta([f["meta"] for f in files.values()])
+
+
+def merged_meta(metas: list[dict]) -> dict:
+    """One provenance line for a table built from several results files: the distinct devices, jax
+    versions and episode counts joined with " / ", and the date range. Taken from the files, not
+    from the machine that builds the table."""
+
+    def distinct(key):
+        return " / ".join(dict.fromkeys(str(m.get(key, "?")) for m in metas)) or "?"
+
+    dates = sorted(m.get("date", "?") for m in metas) or ["?"]
+    return {"device": distinct("device"), "platform": distinct("platform"), "jax": distinct("jax"),
+            "a3_jax": distinct("a3_jax"), "episodes": distinct("episodes"),
+            "date": dates[0] if dates[0] == dates[-1] else f"{dates[0]} … {dates[-1]}"}
 
 
 def evaluate_task(task: str, specs: list[str], *, episodes: int, seed: int = 0,
