@@ -17,6 +17,7 @@ from pathlib import Path
 
 import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
 
+from a3_jax.eval.results import mcnemar_p
 from a3_jax.eval.run import evaluate_task, results_present
 
 SPECS = "a3,a3:max_horizon=1,a3-released,a3:delta_scale=0.5,a3:delta_scale=1.5,fixed:1"
@@ -26,13 +27,22 @@ def markdown(per_task: dict[str, list[dict]], specs: list[str], info: dict) -> s
     lines = ["# A³ ablation", "",
              f"Device: {info['device']} ({info['platform']}), jax {info['jax']}, {info['date']}; "
              f"{info['episodes']} episodes per cell, every variant on the same episodes. Cell: success "
-             "± 95 % half-width (Wilson) · mean l* · calls/episode. Produced by `python benchmarks/ablation.py`.",
+             "± 95 % half-width (Wilson) · mean l* · calls/episode · p, the exact paired McNemar test "
+             f"against `{specs[0]}` on the same episodes (– without per-episode outcomes). "
+             "Produced by `python benchmarks/ablation.py`.",
              "", "| task | " + " | ".join(f"`{s}`" for s in specs) + " |",
              "| --- |" + " --- |" * len(specs)]
     for task, rows in per_task.items():
         by = {r["strategy"]: r for r in rows}
+        first = by[specs[0]].get("outcomes")
+
+        def paired(s):
+            if s == specs[0]:
+                return ""
+            return f" · p = {mcnemar_p(by[s]['outcomes'], first):.3f}" if first and by[s].get("outcomes") else " · p = –"
+
         cells = [f"{100 * by[s]['success_rate']:.1f} ± {50 * (by[s]['ci95_high'] - by[s]['ci95_low']):.1f} · "
-                 f"{by[s]['mean_horizon']:.2f} · {by[s]['forward_calls']:.1f}" for s in specs]
+                 f"{by[s]['mean_horizon']:.2f} · {by[s]['forward_calls']:.1f}{paired(s)}" for s in specs]
         lines.append(f"| {task} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -4,7 +4,9 @@ For each task: `a3_jax.eval.run.evaluate_task(task, ["a3", "fixed-grid"], episod
 strategy on the same N episodes), its results file and figures under `--out`, and one Markdown
 table with, per task (every task with a results file under `--out`, so the table can be built over
 several runs), the best fixed horizon (chosen per task, as the paper's grid search does), A³,
-and the verdict: A³ wins or loses when the 95 % intervals do not overlap, else it ties.
+and the verdict (`a3_jax.eval.evaluate.verdict`): A³ wins or loses when the exact paired McNemar test
+on the same episodes gives p < 0.05, else it ties (files without per-episode outcomes: when the 95 %
+intervals do not overlap).
 
     python benchmarks/main_table.py --episodes 1000 --out benchmarks/results/main_table
 
@@ -22,18 +24,10 @@ import jax
 
 from a3_jax import envs
 from a3_jax.eval import plots
-from a3_jax.eval.evaluate import best_fixed
+from a3_jax.eval.evaluate import best_fixed, verdict
 from a3_jax.eval.run import evaluate_task, results_name, results_present
 
 SPECS = ["a3", "fixed-grid"]
-
-
-def verdict(a3: dict, fixed: dict) -> str:
-    if a3["ci95_low"] > fixed["ci95_high"]:
-        return "A³ wins"
-    if a3["ci95_high"] < fixed["ci95_low"]:
-        return "A³ loses"
-    return "tie"
 
 
 def markdown(per_task: dict[str, list[dict]], info: dict) -> str:
@@ -42,8 +36,10 @@ def markdown(per_task: dict[str, list[dict]], info: dict) -> str:
              f"Device: {info['device']} ({info['platform']}), jax {info['jax']}, {info['date']}; "
              f"{info['episodes']} episodes per cell, every strategy on the same episodes; "
              "success ± half-width of the 95 % Wilson interval. Best fixed = the l with the highest "
-             "success on this task (ties: fewer calls). Verdict: win/loss when the intervals do not "
-             "overlap, else tie. Produced by `python benchmarks/main_table.py`.",
+             "success on this task (ties: fewer calls); choosing it after the fact favours fixed. Verdict: "
+             "win/loss when the exact paired McNemar test on the same episodes gives p < 0.05 (p shown), "
+             "else tie; without per-episode outcomes (p = –), when the 95 % intervals do not overlap. "
+             "Produced by `python benchmarks/main_table.py`.",
              "",
              "| task | best fixed l | success (best fixed) | calls/ep | A³ success | A³ mean l* | A³ calls/ep | verdict | fixed-grid success l=1…H |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
@@ -54,10 +50,11 @@ def markdown(per_task: dict[str, list[dict]], info: dict) -> str:
     for task, rows in per_task.items():
         best = best_fixed(rows)
         a3 = next(r for r in rows if r["strategy"] == "a3")
+        outcome, p = verdict(a3, best)
         grid = " / ".join(f"{100 * r['success_rate']:.0f}" for r in rows if r["strategy"].startswith("fixed:"))
         lines.append(f"| {task} | {best['strategy'].split(':')[1]} | {pct(best)} | {best['forward_calls']:.1f} "
                      f"| {pct(a3)} | {a3['mean_horizon']:.2f} | {a3['forward_calls']:.1f} | "
-                     f"{verdict(a3, best)} | {grid} |")
+                     f"{outcome} (p = {'–' if p is None else f'{p:.3f}'}) | {grid} |")
     return "\n".join(lines) + "\n"
 
 

@@ -3,7 +3,7 @@
 import jax
 import pytest
 
-from a3_jax.eval.evaluate import best_fixed, evaluate
+from a3_jax.eval.evaluate import best_fixed, evaluate, verdict
 from toy_env import PointPolicy, PointReach
 
 
@@ -16,7 +16,7 @@ def test_grid_rows_match_separate_fixed_runs_on_the_same_episodes():
     names = [r["strategy"] for r in rows]
     assert names == ["fixed:1", "fixed:2", "fixed:3", "fixed:4", "fixed:2", "a3"]
     grid_2, alone_2 = rows[1], rows[4]
-    for field in ("success_rate", "forward_calls", "mean_steps", "mean_horizon"):
+    for field in ("success_rate", "forward_calls", "mean_steps", "mean_horizon", "outcomes"):
         assert grid_2[field] == alone_2[field], field
     assert all(r["episodes"] == 6 and r["task"] == "point" for r in rows)
     assert set(traces) == {"fixed:2", "a3"} and traces["a3"]["horizon"].shape == (2, 12)
@@ -34,3 +34,29 @@ def test_latency_is_measured_and_gives_inference_time():
     assert rows[0]["latency_ms"] > 0
     assert rows[0]["inference_s_per_episode"] == pytest.approx(
         rows[0]["latency_ms"] / 1e3 * rows[0]["forward_calls"])
+
+
+def _row(outcomes):
+    from a3_jax.eval.results import wilson_interval
+
+    wins, n = outcomes.count("1"), len(outcomes)
+    lo, hi = wilson_interval(wins, n)
+    return {"success_rate": wins / n, "ci95_low": lo, "ci95_high": hi, "outcomes": outcomes}
+
+
+def test_verdict_is_paired_on_the_same_episodes():
+    # 60 vs 50 % on 100 episodes, the 10 extra successes A³'s alone: the intervals overlap, the
+    # paired test (10 discordant episodes, all one way) does not.
+    fixed = _row("1" * 50 + "0" * 50)
+    a3 = _row("1" * 60 + "0" * 40)
+    assert a3["ci95_low"] < fixed["ci95_high"]
+    outcome, p = verdict(a3, fixed)
+    assert outcome == "A³ wins" and p == pytest.approx(2 / 2**10)
+    assert verdict(fixed, a3)[0] == "A³ loses"
+    # The same rates with the successes on different episodes (50 discordant, 30 vs 20): a tie.
+    shuffled = _row("0" * 20 + "1" * 30 + "1" * 30 + "0" * 20)
+    assert verdict(shuffled, fixed)[0] == "tie"
+    # Without per-episode outcomes (older files): the intervals decide and p is None.
+    bare = {k: v for k, v in a3.items() if k != "outcomes"}
+    assert verdict(bare, fixed) == ("tie", None)
+    assert verdict(_row("1" * 100) | {"outcomes": ""}, fixed) == ("A³ wins", None)

@@ -1,6 +1,7 @@
 """eval/results.py and eval/plots.py: summaries, atomic versioned files, figures."""
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -38,8 +39,33 @@ def test_summarize_and_split():
     assert sum(row["horizon_hist"]) == s.decisions.sum()
     parts = results.split_by(s, np.arange(10) % 2 + 1)
     assert sorted(parts) == [1, 2] and parts[1].success.shape == (5,)
+    assert row["outcomes"] == "1111111000"  # episode order
+    assert results.summarize(parts[1], "fixed:1")["outcomes"] == "11110"  # episodes 0, 2, 4, 6, 8
     timed = results.with_latency(row, 0.002)
     assert timed["inference_s_per_episode"] == pytest.approx(0.002 * row["forward_calls"])
+
+
+def _mcnemar_reference(a, b):
+    """Brute force: the two-sided exact binomial test on the discordant episodes, by enumeration."""
+    only_a = sum(1 for x, y in zip(a, b) if x > y)
+    d = only_a + sum(1 for x, y in zip(a, b) if x < y)
+    probs = [math.comb(d, k) * 0.5**d for k in range(d + 1)]
+    observed = probs[only_a]
+    return min(1.0, sum(q for q in probs if q <= observed * (1 + 1e-12)))
+
+
+def test_mcnemar_known_values_and_reference():
+    assert results.mcnemar_p("1" * 6, "0" * 6) == pytest.approx(2 / 64)  # 6 discordant, all one way
+    assert results.mcnemar_p("1" * 9 + "0", "0" * 9 + "1") == pytest.approx(2 * 11 / 1024)
+    assert results.mcnemar_p("1100", "1100") == 1.0  # no discordant episodes: no evidence
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        n = int(rng.integers(1, 60))
+        a, b = ("".join(rng.choice(["0", "1"], n, p=[1 - q, q])) for q in rng.uniform(0.2, 0.9, 2))
+        assert results.mcnemar_p(a, b) == pytest.approx(_mcnemar_reference(a, b), rel=1e-9)
+        assert results.mcnemar_p(a, b) == pytest.approx(results.mcnemar_p(b, a))
+    with pytest.raises(ValueError, match="not paired"):
+        results.mcnemar_p("10", "101")
 
 
 def test_files_are_complete_or_absent(tmp_path, monkeypatch):

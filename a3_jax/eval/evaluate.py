@@ -94,6 +94,25 @@ def best_fixed(rows: list[dict]) -> dict | None:
     return max(fixed, key=lambda r: (r["success_rate"], -r["forward_calls"]), default=None)
 
 
+def verdict(a3: dict, fixed: dict, alpha: float = 0.05) -> tuple[str, float | None]:
+    """A³ against a fixed horizon on the same episodes: ("A³ wins" | "A³ loses" | "tie", p).
+
+    With both rows' per-episode `outcomes`, the exact paired McNemar test decides (win or loss when
+    p < alpha); results files written before outcomes were kept fall back to the 95 % intervals
+    (win or loss when they do not overlap) and p is None.
+    """
+    if a3.get("outcomes") and fixed.get("outcomes"):
+        p = results.mcnemar_p(a3["outcomes"], fixed["outcomes"])
+        if p >= alpha or a3["success_rate"] == fixed["success_rate"]:
+            return "tie", p
+        return ("A³ wins" if a3["success_rate"] > fixed["success_rate"] else "A³ loses"), p
+    if a3["ci95_low"] > fixed["ci95_high"]:
+        return "A³ wins", None
+    if a3["ci95_high"] < fixed["ci95_low"]:
+        return "A³ loses", None
+    return "tie", None
+
+
 def meta(**fields) -> dict:
     """The run's provenance for a results file: versions, device, date, and `fields`."""
     import a3_jax

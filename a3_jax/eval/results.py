@@ -35,9 +35,26 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     return max(0.0, min(p, centre - half)), min(1.0, max(p, centre + half))
 
 
+def mcnemar_p(a: str, b: str) -> float:
+    """Exact two-sided McNemar p-value for two strategies' outcomes on the same episodes.
+
+    `a`, `b`: per-episode outcome strings ("1" success, "0" failure, episode order; a row's
+    `outcomes`). Only the episodes where they differ count: under "equally good", which of the two
+    succeeded is a fair coin, so p = P(Binomial(d, 1/2) at least as far from d/2 as observed).
+    """
+    if len(a) != len(b):
+        raise ValueError(f"outcomes of {len(a)} and {len(b)} episodes are not paired")
+    only_a = sum(x == "1" and y == "0" for x, y in zip(a, b))
+    only_b = sum(x == "0" and y == "1" for x, y in zip(a, b))
+    d = only_a + only_b
+    tail = sum(math.comb(d, k) for k in range(min(only_a, only_b) + 1)) / 2**d
+    return min(1.0, 2 * tail)
+
+
 def summarize(stats: EpisodeStats, strategy: str, **fields) -> dict:
     """One row from per-episode stats (NumPy arrays): success ± 95 % CI, mean committed horizon
-    (over decisions), forward calls, NFE and steps per episode, the horizon histogram."""
+    (over decisions), forward calls, NFE and steps per episode, the horizon histogram, and the
+    per-episode outcomes as a string of 0/1 in episode order (for paired tests, `mcnemar_p`)."""
     n = int(np.size(stats.success))
     wins = int(np.sum(stats.success))
     lo, hi = wilson_interval(wins, n)
@@ -54,6 +71,7 @@ def summarize(stats: EpisodeStats, strategy: str, **fields) -> dict:
         "nfe_per_episode": float(np.mean(stats.nfe)),
         "mean_steps": float(np.mean(stats.steps)),
         "horizon_hist": np.asarray(stats.horizon_counts).sum(0).astype(int).tolist(),
+        "outcomes": "".join("1" if s else "0" for s in np.asarray(stats.success).reshape(-1)),
     }
 
 
