@@ -9,8 +9,8 @@ of time in parallel threads (--compile-workers), then timed one after another wi
 themselves, so compiling never overlaps a timed call. In the same run, plain
 MuJoCo (`mujoco.mj_step` in a Python loop, same scene and substeps) on one environment. The results
 file is rewritten after every measurement, so a run cut short keeps what it measured; with --merge
-the tasks measured are added to (or replace those in) an existing file of the same device, so a long
-sweep can be split into several commands.
+the tasks measured are added to (or replace those in) an existing file of the same device (a file
+of another device is replaced), so a long sweep can be split into several commands.
 """
 
 import argparse
@@ -47,10 +47,12 @@ def main() -> None:
     if args.merge and os.path.exists(args.out):
         with open(args.out) as f:
             old = json.load(f)
-        if old.get("device_kind") != device["device_kind"]:
-            raise SystemExit(f"--merge: {args.out} was measured on {old.get('device_kind')!r}, not {device['device_kind']!r}")
-        for part in ("mjx", "cpu_mujoco", "best"):
-            results[part] = old.get(part, {})
+        if old.get("device_kind") == device["device_kind"]:
+            for part in ("mjx", "cpu_mujoco", "best"):
+                results[part] = old.get(part, {})
+        else:
+            print(f"--merge: {args.out} was measured on {old.get('device_kind')!r}, not "
+                  f"{device['device_kind']!r}; starting a new file")
 
     def write():
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)

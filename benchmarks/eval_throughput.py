@@ -2,7 +2,7 @@
 
 For each strategy (fixed:1, fixed:H, a3 by default) and batch size N: one whole-episode rollout of
 N environments of the task with its bundled policy. All rollouts are compiled ahead of time in
-parallel threads, then each is run once untimed and once timed on fresh episodes, one at a time.
+parallel threads, then each is timed on one run, one at a time.
 The results file is rewritten after every row. Reported: simulated env-steps/s (N·T per wall
 second), executed env-steps/s (steps of still-running episodes), decisions/s, and the waste ratio `spent/needed` of policy lanes
 (the harness serves decisions in batches of `capacity`; 1.0 = no padding).
@@ -39,10 +39,10 @@ def compile_rollout(setup, spec: str, num_envs: int, capacity: int | None):
 
 
 def measure(setup, compiled, capacity: int | None) -> dict:
-    """Runs a compiled rollout once untimed (first-run allocation), then once timed on fresh episodes."""
+    """Times one run of a compiled rollout (compiling and autotuning happened ahead of time; the run
+    includes only first-execution kernel loading and allocation, milliseconds against seconds)."""
     spec, num_envs, run, state, compile_s = compiled
     ids = np.arange(num_envs, dtype=np.int32)
-    jax.block_until_ready(run(setup.params, jax.random.key(0), ids, ids, state))
     start = time.perf_counter()
     out = jax.block_until_ready(run(setup.params, jax.random.key(1), ids, ids, state))
     wall = time.perf_counter() - start
@@ -67,6 +67,9 @@ def main() -> None:
     parser.add_argument("--out", default="benchmarks/results/eval_throughput.json")
     parser.add_argument("--compile-workers", type=int, default=os.cpu_count(),
                         help="threads compiling the rollouts ahead of timing (default: one per CPU core)")
+    parser.add_argument("--merge", action="store_true",
+                        help="keep the rows of an existing --out measured on the same device and task "
+                             "(a row of the same strategy and N is replaced), so a sweep can span calls")
     args = parser.parse_args()
     setup = load_task(args.task)
     on_cpu = jax.devices()[0].platform == "cpu"
@@ -79,6 +82,14 @@ def main() -> None:
     with ThreadPoolExecutor(max(1, args.compile_workers)) as pool:
         compiled = list(pool.map(lambda c: compile_rollout(setup, *c, args.capacity), configs))
     print(f"compiled {len(configs)} rollouts in {time.perf_counter() - start:.0f} s", flush=True)
+    info = meta(task=args.task, policy=setup.policy_name)
+    kept = []
+    if args.merge and out.exists():
+        old = json.loads(out.read_text())
+        if (old["meta"]["device"], old["meta"]["task"]) == (info["device"], info["task"]):
+            kept = [r for r in old["rows"] if (r["strategy"], r["num_envs"]) not in set(configs)]
+        else:
+            print(f"--merge: {out} holds {old['meta']['task']} on {old['meta']['device']}; starting a new file")
     rows = []
     for c in compiled:  # timed one at a time, nothing compiling; the file is rewritten after every row
         row = measure(setup, c, args.capacity)
@@ -86,8 +97,9 @@ def main() -> None:
         print(f"{row['strategy']:>9} N={row['num_envs']:>6}: {row['sim_steps_per_s']:>12,.0f} env-steps/s "
               f"({row['executed_steps_per_s']:>12,.0f} executed), {row['decisions_per_s']:>10,.0f} "
               f"decisions/s, waste {row['waste']:.3f}, compile {row['compile_s']:.0f} s", flush=True)
-        out.write_text(json.dumps({"meta": meta(task=args.task, policy=setup.policy_name), "rows": rows},
-                                  indent=1))
+        merged = sorted(kept + rows, key=lambda r: (r["num_envs"], specs.index(r["strategy"])
+                                                    if r["strategy"] in specs else len(specs)))
+        out.write_text(json.dumps({"meta": info, "rows": merged}, indent=1))
     print(f"wrote {out}")
 
 
