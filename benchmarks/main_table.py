@@ -24,7 +24,7 @@ import jax
 
 from a3_jax import envs
 from a3_jax.eval import plots
-from a3_jax.eval.evaluate import best_fixed, verdict
+from a3_jax.eval.evaluate import best_fixed, held_out_verdict, verdict
 from a3_jax.eval.run import evaluate_task, results_name, results_present
 
 SPECS = ["a3", "fixed-grid"]
@@ -39,10 +39,11 @@ def markdown(per_task: dict[str, list[dict]], info: dict) -> str:
              "success on this task (ties: fewer calls); choosing it after the fact favours fixed. Verdict: "
              "win/loss when the exact paired McNemar test on the same episodes gives p < 0.05 (p shown), "
              "else tie; without per-episode outcomes (p = –), when the 95 % intervals do not overlap. "
-             "Produced by `python benchmarks/main_table.py`.",
+             "Held out: l chosen on the even episodes, A³ against it on the odd ones (same test), "
+             "which removes the after-the-fact choice. Produced by `python benchmarks/main_table.py`.",
              "",
-             "| task | best fixed l | success (best fixed) | calls/ep | A³ success | A³ mean l* | A³ calls/ep | verdict | fixed-grid success l=1…H |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "| task | best fixed l | success (best fixed) | calls/ep | A³ success | A³ mean l* | A³ calls/ep | verdict | held out: l, verdict | fixed-grid success l=1…H |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
 
     def pct(r):
         return f"{100 * r['success_rate']:.1f} ± {50 * (r['ci95_high'] - r['ci95_low']):.1f}"
@@ -51,10 +52,12 @@ def markdown(per_task: dict[str, list[dict]], info: dict) -> str:
         best = best_fixed(rows)
         a3 = next(r for r in rows if r["strategy"] == "a3")
         outcome, p = verdict(a3, best)
+        held = held_out_verdict(rows)
+        held = "–" if held is None else f"{held[2].split(':')[1]}, {held[0]} (p = {held[1]:.3f})"
         grid = " / ".join(f"{100 * r['success_rate']:.0f}" for r in rows if r["strategy"].startswith("fixed:"))
         lines.append(f"| {task} | {best['strategy'].split(':')[1]} | {pct(best)} | {best['forward_calls']:.1f} "
                      f"| {pct(a3)} | {a3['mean_horizon']:.2f} | {a3['forward_calls']:.1f} | "
-                     f"{outcome} (p = {'–' if p is None else f'{p:.3f}'}) | {grid} |")
+                     f"{outcome} (p = {'–' if p is None else f'{p:.3f}'}) | {held} | {grid} |")
     return "\n".join(lines) + "\n"
 
 

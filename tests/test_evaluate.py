@@ -3,7 +3,7 @@
 import jax
 import pytest
 
-from a3_jax.eval.evaluate import best_fixed, evaluate, verdict
+from a3_jax.eval.evaluate import best_fixed, evaluate, held_out_verdict, verdict
 from toy_env import PointPolicy, PointReach
 
 
@@ -60,3 +60,24 @@ def test_verdict_is_paired_on_the_same_episodes():
     bare = {k: v for k, v in a3.items() if k != "outcomes"}
     assert verdict(bare, fixed) == ("tie", None)
     assert verdict(_row("1" * 100) | {"outcomes": ""}, fixed) == ("A³ wins", None)
+
+
+def _outcomes(n, successes):
+    return "".join("1" if i in successes else "0" for i in range(n))
+
+
+def test_held_out_verdict_chooses_l_on_even_episodes_and_compares_on_odd():
+    odd, even = set(range(1, 20, 2)), set(range(0, 20, 2))
+    # fixed:1 is lucky on the odd episodes, fixed:2 is the better choice on the even ones.
+    f1 = _row(_outcomes(20, odd | {0, 2})) | {"strategy": "fixed:1", "forward_calls": 20.0}
+    f2 = _row(_outcomes(20, set(list(even)[:8]))) | {"strategy": "fixed:2", "forward_calls": 10.0}
+    a3 = _row(_outcomes(20, odd)) | {"strategy": "a3", "forward_calls": 5.0}
+    rows = [f1, f2, a3]
+    assert best_fixed(rows)["strategy"] == "fixed:1"  # 12 of 20, chosen on the episodes it is judged on
+    outcome, p, chosen = held_out_verdict(rows)
+    assert chosen == "fixed:2"  # 8 of the 10 even episodes against fixed:1's 2
+    assert outcome == "A³ wins" and p == pytest.approx(2 / 2**10)  # odd episodes: 10 against 0
+    # A tie in the choice goes to fewer calls; without outcomes there is no held-out verdict.
+    f3 = f2 | {"strategy": "fixed:3", "forward_calls": 5.0}
+    assert held_out_verdict([f2, f3, a3])[2] == "fixed:3"
+    assert held_out_verdict([{k: v for k, v in r.items() if k != "outcomes"} for r in rows]) is None

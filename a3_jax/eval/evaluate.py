@@ -113,6 +113,26 @@ def verdict(a3: dict, fixed: dict, alpha: float = 0.05) -> tuple[str, float | No
     return "tie", None
 
 
+def held_out_verdict(rows: list[dict], alpha: float = 0.05) -> tuple[str, float, str] | None:
+    """A³ against the fixed horizon chosen on other episodes: (verdict, p, the chosen strategy).
+
+    `best_fixed` picks l on the same episodes it is then compared on, which favours it. Here l is
+    chosen on the even episodes (most successes; ties: fewer forward calls) and A³ is compared with
+    it on the odd ones by the paired McNemar test. None without per-episode outcomes.
+    """
+    a3 = next((r for r in rows if r["strategy"] == "a3"), None)
+    fixed = [r for r in rows if r["strategy"].startswith("fixed:")]
+    if a3 is None or not fixed or not a3.get("outcomes") or not all(r.get("outcomes") for r in fixed):
+        return None
+    chosen = max(fixed, key=lambda r: (r["outcomes"][0::2].count("1"), -r["forward_calls"]))
+    ours, theirs = a3["outcomes"][1::2], chosen["outcomes"][1::2]
+    p = results.mcnemar_p(ours, theirs)
+    wins, losses = ours.count("1"), theirs.count("1")
+    if p >= alpha or wins == losses:
+        return "tie", p, chosen["strategy"]
+    return ("A³ wins" if wins > losses else "A³ loses"), p, chosen["strategy"]
+
+
 def meta(**fields) -> dict:
     """The run's provenance for a results file: versions, device, date, and `fields`."""
     import a3_jax
