@@ -87,7 +87,8 @@ def main() -> None:
     if args.merge and out.exists():
         old = json.loads(out.read_text())
         if (old["meta"]["device"], old["meta"]["task"]) == (info["device"], info["task"]):
-            kept = [r for r in old["rows"] if (r["strategy"], r["num_envs"]) not in set(configs)]
+            remeasured = set(configs)
+            kept = [r for r in old["rows"] if (r["strategy"], r["num_envs"]) not in remeasured]
         else:
             print(f"--merge: {out} holds {old['meta']['task']} on {old['meta']['device']}; starting a new file")
     rows = []

@@ -102,10 +102,7 @@ def verdict(a3: dict, fixed: dict, alpha: float = 0.05) -> tuple[str, float | No
     (win or loss when they do not overlap) and p is None.
     """
     if a3.get("outcomes") and fixed.get("outcomes"):
-        p = results.mcnemar_p(a3["outcomes"], fixed["outcomes"])
-        if p >= alpha or a3["success_rate"] == fixed["success_rate"]:
-            return "tie", p
-        return ("A³ wins" if a3["success_rate"] > fixed["success_rate"] else "A³ loses"), p
+        return _paired_verdict(a3["outcomes"], fixed["outcomes"], alpha)
     if a3["ci95_low"] > fixed["ci95_high"]:
         return "A³ wins", None
     if a3["ci95_high"] < fixed["ci95_low"]:
@@ -125,12 +122,16 @@ def held_out_verdict(rows: list[dict], alpha: float = 0.05) -> tuple[str, float,
     if a3 is None or not fixed or not a3.get("outcomes") or not all(r.get("outcomes") for r in fixed):
         return None
     chosen = max(fixed, key=lambda r: (r["outcomes"][0::2].count("1"), -r["forward_calls"]))
-    ours, theirs = a3["outcomes"][1::2], chosen["outcomes"][1::2]
+    return (*_paired_verdict(a3["outcomes"][1::2], chosen["outcomes"][1::2], alpha), chosen["strategy"])
+
+
+def _paired_verdict(ours: str, theirs: str, alpha: float) -> tuple[str, float]:
+    """A³'s outcomes against a fixed horizon's on the same episodes: McNemar p < alpha decides."""
     p = results.mcnemar_p(ours, theirs)
     wins, losses = ours.count("1"), theirs.count("1")
     if p >= alpha or wins == losses:
-        return "tie", p, chosen["strategy"]
-    return ("A³ wins" if wins > losses else "A³ loses"), p, chosen["strategy"]
+        return "tie", p
+    return ("A³ wins" if wins > losses else "A³ loses"), p
 
 
 def meta(**fields) -> dict:
