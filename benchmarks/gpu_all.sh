@@ -1,11 +1,10 @@
 #!/usr/bin/env bash
 # The README's GPU results, one phase per device call (each fits a 10-minute call):
 #   tables      the main table at 1000 episodes per cell (one process per task, in parallel: it is
-#               compile-bound) and the push/stack ablation; no timing, so sharing the device is fine;
-#               on the image's CPU, whether jax 0.11 still needs the XLA:CPU flags (batch 512/1024).
+#               compile-bound); no timing, so sharing the device is fine.
 #   throughput  timed, the device to itself: env throughput of pick_place at batch 1 … 32768, then
-#               eval throughput with the policy in the loop at 1024 and 8192.
-#   scale       timed: eval throughput at 32768, then env throughput of the other nominal tasks.
+#               eval throughput with the policy in the loop at 8192 and 32768.
+#   scale       timed: env throughput of the other nominal tasks at batch 1 … 32768.
 # The timed phases add to the results files of benchmarks/results/ that travel with the checkout
 # (--merge: same device kept, another device starts a new file), so unpack each call's archive into
 # benchmarks/results/ before the next call.
@@ -19,6 +18,7 @@ PHASE=${1:?usage: gpu_all.sh tables|throughput|scale OUT [SECONDS]}
 OUT=${2:?usage: gpu_all.sh tables|throughput|scale OUT [SECONDS]}
 END=$((SECONDS + ${3:-560}))
 WORK=/tmp/a3_gpu_results
+SIZES="1 8 64 512 4096 16384 32768"
 mkdir -p "$WORK/logs"
 left() { echo $(( ${1:-$END} - SECONDS > 1 ? ${1:-$END} - SECONDS : 1 )); }
 pack() { tar -czf "$OUT/gpu_results.tgz.part" -C "$WORK" . && mv "$OUT/gpu_results.tgz.part" "$OUT/gpu_results.tgz"; }
@@ -31,30 +31,19 @@ tables)
     timeout "$(left $STOP)" python3 benchmarks/main_table.py --episodes 1000 --no-timing --tasks "$task" \
       --out "$WORK/main_table" > "$WORK/logs/main_table_$task.log" 2>&1 &
   done
-  for task in push stack; do
-    timeout "$(left $STOP)" python3 benchmarks/ablation.py --tasks "$task" --episodes 1000 --no-timing \
-      --specs a3,a3:max_horizon=1,a3-released,a3:delta_scale=0.5,fixed:1 \
-      --out "$WORK/ablation" > "$WORK/logs/ablation_$task.log" 2>&1 &
-  done
-  JAX_PLATFORMS=cpu timeout "$(left $STOP)" python3 benchmarks/env_throughput.py --tasks pick_place \
-    --batch-sizes 512 1024 --steps 5 --repeats 1 --cpu-steps 0 --compile-workers 2 \
-    --out "$WORK/env_throughput_cpu_jax011_noflags.json" > "$WORK/logs/cpu_noflags.log" 2>&1 &
   while [ -n "$(jobs -r)" ]; do sleep 20; pack; done
   grep -h "^[a-z_]*: [0-9]* s$" "$WORK"/logs/*.log ;;
 throughput)
   cp benchmarks/results/env_throughput.json benchmarks/results/eval_throughput.json "$WORK/" 2>/dev/null
-  timeout "$(left $((END - 330)))" python3 benchmarks/env_throughput.py --tasks pick_place --repeats 5 \
-    --cpu-steps 200 --merge --out "$WORK/env_throughput.json"
+  timeout "$(left $((END - 360)))" python3 benchmarks/env_throughput.py --tasks pick_place --repeats 5 \
+    --batch-sizes $SIZES --cpu-steps 200 --merge --out "$WORK/env_throughput.json"
   pack
-  timeout "$(left $((END - 10)))" python3 benchmarks/eval_throughput.py --batch-sizes 1024,8192 --merge \
+  timeout "$(left $((END - 10)))" python3 benchmarks/eval_throughput.py --batch-sizes 8192,32768 --merge \
     --out "$WORK/eval_throughput.json" ;;
 scale)
-  cp benchmarks/results/env_throughput.json benchmarks/results/eval_throughput.json "$WORK/" 2>/dev/null
-  timeout "$(left $((END - 200)))" python3 benchmarks/eval_throughput.py --batch-sizes 32768 --merge \
-    --out "$WORK/eval_throughput.json"
-  pack
-  timeout "$(left $((END - 10)))" python3 benchmarks/env_throughput.py --tasks reach push stack peg_insert \
-    --batch-sizes 1 8 64 512 4096 16384 32768 --repeats 5 --cpu-steps 200 --merge --out "$WORK/env_throughput.json" ;;
+  cp benchmarks/results/env_throughput.json "$WORK/" 2>/dev/null
+  timeout "$(left $((END - 10)))" python3 benchmarks/env_throughput.py --tasks push stack peg_insert reach \
+    --batch-sizes $SIZES --repeats 5 --cpu-steps 200 --merge --out "$WORK/env_throughput.json" ;;
 *) echo "unknown phase $PHASE (tables, throughput, scale)"; exit 2 ;;
 esac
 pack
