@@ -5,17 +5,20 @@
 #   throughput  timed, the device to itself: env throughput of pick_place at batch 1 … 32768, then
 #               eval throughput with the policy in the loop at 8192 and 32768.
 #   scale       timed: env throughput of the other nominal tasks at batch 1 … 32768.
-# The timed phases add to the results files of benchmarks/results/ that travel with the checkout
-# (--merge: same device kept, another device starts a new file), so unpack each call's archive into
-# benchmarks/results/ before the next call.
+#   determinism whether two runs with one seed give the same episodes, with and without deterministic ops.
+#   ablation    the released options of the authors' code, one at a time, on push and stack (1000 episodes).
+# The timed phases add to the results files (--merge: same device kept, another device starts a new
+# file). A warm machine keeps the work folder between calls, so the files measured by an earlier call
+# are kept; on a fresh machine the copies of benchmarks/results/ that travel with the checkout start
+# it, so unpack each call's archive there before the next call if the machine may have gone back.
 # Usage, on the GPU machine from the repository root with the MuJoCo wheels carried in .whl/:
 #     bash benchmarks/gpu_all.sh PHASE OUT [SECONDS]        (default 560 s)
 # Results go to a work folder and are packed into OUT/gpu_results.tgz after every step (the device
 # returns few files and refuses names with '+', which results files have); unpack it here and
 # rebuild the tables with main_table.py --table-only / ablation.py --tasks "" --out DIR.
 source benchmarks/gpu_env.sh
-PHASE=${1:?usage: gpu_all.sh tables|throughput|scale OUT [SECONDS]}
-OUT=${2:?usage: gpu_all.sh tables|throughput|scale OUT [SECONDS]}
+PHASE=${1:?usage: gpu_all.sh tables|throughput|scale|ablation|determinism OUT [SECONDS]}
+OUT=${2:?usage: gpu_all.sh tables|throughput|scale|ablation|determinism OUT [SECONDS]}
 END=$((SECONDS + ${3:-560}))
 WORK=/tmp/a3_gpu_results
 SIZES="1 8 64 512 4096 16384 32768"
@@ -34,16 +37,37 @@ tables)
   while [ -n "$(jobs -r)" ]; do sleep 20; pack; done
   grep -h "^[a-z_]*: [0-9]* s$" "$WORK"/logs/*.log ;;
 throughput)
-  cp benchmarks/results/env_throughput.json benchmarks/results/eval_throughput.json "$WORK/" 2>/dev/null
+  cp -n benchmarks/results/env_throughput.json benchmarks/results/eval_throughput.json "$WORK/" 2>/dev/null
   timeout "$(left $((END - 360)))" python3 benchmarks/env_throughput.py --tasks pick_place --repeats 5 \
     --batch-sizes $SIZES --cpu-steps 200 --merge --out "$WORK/env_throughput.json"
   pack
   timeout "$(left $((END - 10)))" python3 benchmarks/eval_throughput.py --batch-sizes 8192,32768 --merge \
     --out "$WORK/eval_throughput.json" ;;
 scale)
-  cp benchmarks/results/env_throughput.json "$WORK/" 2>/dev/null
+  cp -n benchmarks/results/env_throughput.json "$WORK/" 2>/dev/null
   timeout "$(left $((END - 10)))" python3 benchmarks/env_throughput.py --tasks push stack peg_insert reach \
     --batch-sizes $SIZES --repeats 5 --cpu-steps 200 --merge --out "$WORK/env_throughput.json" ;;
+ablation)
+  export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.3
+  for task in push stack; do
+    timeout "$(left $((END - 15)))" python3 benchmarks/ablation.py --tasks "$task" --episodes 1000 --no-timing \
+      --specs a3,a3-released,a3:consensus=mahalanobis,a3:verification=released,a3:bonus_action=true \
+      --out "$WORK/ablation_released" > "$WORK/logs/ablation_$task.log" 2>&1 &
+  done
+  while [ -n "$(jobs -r)" ]; do sleep 20; pack; done ;;
+determinism)
+  # Same seed, four runs of A³ on stack: two as is, two with deterministic GPU ops (pairs in parallel).
+  export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.3
+  for mode in default deterministic; do
+    flags=""; [ "$mode" = deterministic ] && flags="--xla_gpu_deterministic_ops=true"
+    for run in 1 2; do
+      XLA_FLAGS="$flags" timeout "$(left $((END - 15)))" python3 -m a3_jax.cli eval --task stack --strategy a3 \
+        --episodes 1000 --no-timing --out "$WORK/determinism/${mode}_$run" > "$WORK/logs/determinism_${mode}_$run.log" 2>&1 &
+    done
+    wait; pack
+    python3 benchmarks/reproducibility.py "$WORK/determinism/${mode}"_[12]/stack__a3.json \
+      --out "$WORK/determinism/$mode.json"
+  done ;;
 *) echo "unknown phase $PHASE (tables, throughput, scale)"; exit 2 ;;
 esac
 pack

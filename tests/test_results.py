@@ -130,3 +130,24 @@ def test_tables_take_provenance_from_the_results_files_not_the_building_machine(
     assert info["device"] == "NVIDIA H100 80GB HBM3 / NVIDIA H200" and info["platform"] == "gpu"
     assert info["episodes"] == "1000" and info["date"] == "2026-01-01 09:00:00 … 2026-01-02 10:00:00"
     assert merged_meta([{"date": "d"}])["date"] == "d" and results_present(tmp_path / "none", ["a3"]) == ({}, merged_meta([]))
+
+
+def test_reproducibility_counts_the_episodes_two_runs_disagree_on(tmp_path):
+    import importlib.util
+    import pathlib
+
+    spec = importlib.util.spec_from_file_location(
+        "reproducibility", pathlib.Path(__file__).parents[1] / "benchmarks" / "reproducibility.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    first = stats(wins=7)
+    second = first._replace(success=np.array([1, 1, 1, 1, 1, 1, 0, 1, 0, 0], bool))  # episodes 6, 7 flipped
+    paths = [results.write(tmp_path / f"run{i}.json", {"seed": 0}, [results.summarize(s, "a3"),
+                                                                    results.summarize(first, "fixed:1")])
+             for i, s in enumerate([first, second])]
+    table = module.compare([str(p) for p in paths])
+    assert table["a3"] == {"episodes": 10, "success": [0.7, 0.7], "differing": [0, 2]}
+    assert table["fixed:1"]["differing"] == [0, 0]
+    short = results.write(tmp_path / "short.json", {}, [results.summarize(stats(n=8), "a3")])
+    with pytest.raises(SystemExit, match="different numbers of episodes"):
+        module.compare([str(paths[0]), str(short)])
