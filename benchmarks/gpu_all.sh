@@ -5,7 +5,8 @@
 #   throughput  timed, the device to itself: env throughput of pick_place at batch 1 … 32768, then
 #               eval throughput with the policy in the loop at 8192 and 32768.
 #   scale       timed: env throughput of the other nominal tasks at batch 1 … 32768.
-#   determinism whether two runs with one seed give the same episodes, with and without deterministic ops.
+#   determinism whether two runs with one seed give the same episodes, with and without
+#               --xla_gpu_deterministic_ops (four processes at once).
 #   ablation    the released options of the authors' code, one at a time, on push and stack (1000 episodes).
 # The timed phases add to the results files (--merge: same device kept, another device starts a new
 # file). A warm machine keeps the work folder between calls, so the files measured by an earlier call
@@ -56,18 +57,20 @@ ablation)
   done
   while [ -n "$(jobs -r)" ]; do sleep 20; pack; done ;;
 determinism)
-  # Same seed, four runs of A³ on stack: two as is, two with deterministic GPU ops (pairs in parallel).
-  export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.3
+  # Same seed, four runs of A³ on stack at once: two as is, two with deterministic GPU ops.
+  export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.2
   for mode in default deterministic; do
     flags=""; [ "$mode" = deterministic ] && flags="--xla_gpu_deterministic_ops=true"
     for run in 1 2; do
       XLA_FLAGS="$flags" timeout "$(left $((END - 15)))" python3 -m a3_jax.cli eval --task stack --strategy a3 \
         --episodes 1000 --no-timing --out "$WORK/determinism/${mode}_$run" > "$WORK/logs/determinism_${mode}_$run.log" 2>&1 &
     done
-    wait; pack
-    python3 benchmarks/reproducibility.py "$WORK/determinism/${mode}"_[12]/stack__a3.json \
-      --out "$WORK/determinism/$mode.json"
-  done ;;
+  done
+  while [ -n "$(jobs -r)" ]; do sleep 10; pack; done
+  for mode in default deterministic; do
+    python3 benchmarks/reproducibility.py "$WORK/determinism/${mode}"_[12]/stack__a3.json --out "$WORK/determinism/$mode.json"
+  done
+  python3 benchmarks/reproducibility.py "$WORK"/determinism/{default,deterministic}_1/stack__a3.json ;;
 *) echo "unknown phase $PHASE (tables, throughput, scale)"; exit 2 ;;
 esac
 pack
