@@ -73,6 +73,9 @@ def test_files_are_complete_or_absent(tmp_path, monkeypatch):
     path = results.write(tmp_path / "r.json", {"task": "push", "horizon": 5}, rows)
     assert results.read(path)["rows"][0]["strategy"] == "a3"
     assert (tmp_path / "r.csv").read_text().splitlines()[0].startswith("task,perturb,strategy")
+    (tmp_path / "plain.txt").write_text("")  # what `open` gives under this umask, not owner-only
+    assert path.stat().st_mode & 0o777 == (tmp_path / "plain.txt").stat().st_mode & 0o777
+    assert (tmp_path / "r.csv").stat().st_mode & 0o777 == path.stat().st_mode & 0o777
 
     def broken(*args, **kwargs):
         raise KeyboardInterrupt  # the evaluation is interrupted while writing

@@ -96,9 +96,14 @@ def with_latency(row: dict, latency_s: float | None) -> dict:
 
 
 def _atomic_write(path: Path, text: str) -> None:
+    """Writes a temporary file beside `path` and renames it, so `path` is complete or absent; the
+    file gets the permissions `open` would give it (mkstemp's are owner-only)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         with os.fdopen(fd, "w") as f:
             f.write(text)
         os.replace(tmp, path)
