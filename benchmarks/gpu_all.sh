@@ -5,6 +5,7 @@
 #   throughput  timed, the device to itself: env throughput of pick_place at batch 1 … 32768, then
 #               eval throughput with the policy in the loop at 8192 and 32768.
 #   scale       timed: env throughput of the other nominal tasks at batch 1 … 32768.
+#   sweep       A³ with ε = 4, τ = 8 and with the released consensus against the defaults, every task.
 #   determinism whether two runs with one seed give the same episodes, with and without
 #               --xla_gpu_deterministic_ops (four processes at once).
 #   ablation    the released options of the authors' code, one at a time, on push and stack (1000 episodes).
@@ -18,8 +19,8 @@
 # returns few files and refuses names with '+', which results files have); unpack it here and
 # rebuild the tables with main_table.py --table-only / ablation.py --tasks "" --out DIR.
 source benchmarks/gpu_env.sh
-PHASE=${1:?usage: gpu_all.sh tables|throughput|scale|ablation|determinism OUT [SECONDS]}
-OUT=${2:?usage: gpu_all.sh tables|throughput|scale|ablation|determinism OUT [SECONDS]}
+PHASE=${1:?usage: gpu_all.sh tables|throughput|scale|ablation|sweep|determinism OUT [SECONDS]}
+OUT=${2:?usage: gpu_all.sh tables|throughput|scale|ablation|sweep|determinism OUT [SECONDS]}
 END=$((SECONDS + ${3:-560}))
 WORK=/tmp/a3_gpu_results
 SIZES="1 8 64 512 4096 16384 32768"
@@ -54,6 +55,15 @@ ablation)
     timeout "$(left $((END - 15)))" python3 benchmarks/ablation.py --tasks "$task" --episodes 1000 --no-timing \
       --specs a3,a3-released,a3:consensus=mahalanobis,a3:verification=released,a3:bonus_action=true \
       --out "$WORK/ablation_released" > "$WORK/logs/ablation_$task.log" 2>&1 &
+  done
+  while [ -n "$(jobs -r)" ]; do sleep 20; pack; done ;;
+sweep)
+  # The mode stage's scale on every task: paper defaults, ε = 4 with τ = 8, and the released consensus.
+  export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.07
+  for task in $(python3 -c "from a3_jax import envs; print(*envs.names())" 2>/dev/null | tail -n 1); do
+    timeout "$(left $((END - 15)))" python3 benchmarks/ablation.py --tasks "$task" --episodes 1000 --no-timing \
+      --specs a3,a3:cluster_threshold=4:temperature=8,a3:consensus=mahalanobis \
+      --out "$WORK/ablation_sweep" > "$WORK/logs/sweep_$task.log" 2>&1 &
   done
   while [ -n "$(jobs -r)" ]; do sleep 20; pack; done ;;
 determinism)

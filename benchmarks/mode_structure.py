@@ -1,0 +1,85 @@
+"""How A³'s K samples cluster: does the mode stage find modes, or is every sample its own cluster?
+
+    python benchmarks/mode_structure.py --tasks push stack --specs a3,a3:cluster_threshold=4 \
+        [--episodes 64] [--steps 80] [--every 8] [--out benchmarks/results/mode_structure.json]
+
+Along the scripted expert's trajectories (the states the bundled policies were trained on), every
+`--every` control steps, each environment asks the A³ variant for a decision with its task's
+bundled policy. Reported per task and variant: the number of clusters among the K samples, the
+size of the dominant mode (the cluster the draft comes from), the share of decisions where every
+sample is a singleton (then the draft is sample 0, by the tie rule: the mode stage is inert), the
+share where a singleton outscores a cluster of several samples (the draft is an outlier: the
+dispersion penalty Disp/τ of the cluster exceeds its log-mass gain), and the mean committed horizon. The clustering threshold ε and temperature τ are the paper's unnamed values
+(`A3Config.cluster_threshold`, `temperature`); this is the evidence for choosing them.
+"""
+
+import argparse
+import json
+import os
+
+import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+import jax
+import numpy as np
+
+from a3_jax import strategies
+from a3_jax.envs import experts
+from a3_jax.eval.evaluate import meta
+from a3_jax.eval.tasks import load_task
+
+
+def structure(task: str, spec: str, episodes: int, steps: int, every: int, seed: int = 0) -> dict:
+    """Cluster statistics of `spec`'s decisions along `episodes` expert rollouts of `task`."""
+    setup = load_task(task)
+    strategy = strategies.parse(spec, setup.policy)
+    if not hasattr(strategy, "config"):
+        raise SystemExit(f"{spec!r} is not an A³ strategy")
+    expert = jax.jit(jax.vmap(experts.make(setup.env)))
+    step = jax.jit(jax.vmap(setup.env.step))
+    plan = jax.jit(jax.vmap(lambda obs, key: strategy.plan(setup.params, setup.observe(obs), key, ())[0]))
+    key = jax.random.key(seed)
+    states = jax.jit(jax.vmap(setup.env.reset))(jax.random.split(jax.random.fold_in(key, 0), episodes))
+    clusters, dominant, largest, horizons = [], [], [], []
+    for t in range(steps):
+        if t % every == 0:
+            decision = plan(states.obs, jax.random.split(jax.random.fold_in(key, 1 + t), episodes))
+            labels = np.asarray(decision.info.labels)
+            draft = np.asarray(decision.info.draft_index)
+            clusters += [len(set(row)) for row in labels]
+            dominant += [int(np.sum(row == row[d])) for row, d in zip(labels, draft)]
+            largest += [int(np.bincount(row).max()) for row in labels]
+            horizons += np.asarray(decision.horizon).tolist()
+        states = step(states, expert(states, jax.random.split(jax.random.fold_in(key, 10_000 + t), episodes)))
+    k = strategy.config.num_samples
+    clusters, dominant, largest = np.array(clusters), np.array(dominant), np.array(largest)
+    return {"task": task, "spec": spec, "decisions": len(dominant), "num_samples": k,
+            "mean_clusters": float(clusters.mean()), "all_singletons": float(np.mean(clusters == k)),
+            "singleton_over_cluster": float(np.mean((dominant == 1) & (largest > 1))),
+            "dominant_size_hist": np.bincount(dominant, minlength=k + 1)[1:].tolist(),
+            "mean_dominant_size": float(dominant.mean()), "mean_horizon": float(np.mean(horizons))}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--tasks", nargs="+", default=["push", "pick_place", "stack", "peg_insert"])
+    parser.add_argument("--specs", default="a3", help="comma-separated A³ strategy specs")
+    parser.add_argument("--episodes", type=int, default=64)
+    parser.add_argument("--steps", type=int, default=80, help="control steps of each expert rollout")
+    parser.add_argument("--every", type=int, default=8, help="a decision every this many steps")
+    parser.add_argument("--out", default="benchmarks/results/mode_structure.json")
+    args = parser.parse_args()
+    rows = []
+    print(f"{'task':12s} {'spec':40s} clusters  dominant  all-singleton  outlier-draft  l*")
+    for task in args.tasks:
+        for spec in args.specs.split(","):
+            r = structure(task, spec, args.episodes, args.steps, args.every)
+            rows.append(r)
+            print(f"{task:12s} {spec:40s} {r['mean_clusters']:8.2f}  {r['mean_dominant_size']:8.2f}  "
+                  f"{r['all_singletons']:13.2f}  {r['singleton_over_cluster']:13.2f}  {r['mean_horizon']:.2f}", flush=True)
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    with open(args.out, "w") as f:
+        json.dump({"meta": meta(episodes=args.episodes, steps=args.steps, every=args.every), "rows": rows}, f,
+                  indent=1)
+
+
+if __name__ == "__main__":
+    main()
