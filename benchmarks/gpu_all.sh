@@ -81,7 +81,7 @@ determinism)
     python3 benchmarks/reproducibility.py "$WORK/determinism/${mode}"_[12]/stack__a3.json --out "$WORK/determinism/$mode.json"
   done
   python3 benchmarks/reproducibility.py "$WORK"/determinism/{default,deterministic}_1/stack__a3.json ;;
-*) echo "unknown phase $PHASE (tables, throughput, scale)"; exit 2 ;;
+*) echo "unknown phase $PHASE (tables, throughput, scale, ablation, sweep, determinism)"; exit 2 ;;
 esac
 pack
 echo "$PHASE done with $(left) s left"
