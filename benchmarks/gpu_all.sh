@@ -27,16 +27,24 @@ SIZES="1 8 64 512 4096 16384 32768"
 mkdir -p "$WORK/logs"
 left() { echo $(( ${1:-$END} - SECONDS > 1 ? ${1:-$END} - SECONDS : 1 )); }
 pack() { tar -czf "$OUT/gpu_results.tgz.part" -C "$WORK" . && mv "$OUT/gpu_results.tgz.part" "$OUT/gpu_results.tgz"; }
+wait_packing() { while [ -n "$(jobs -r)" ]; do sleep 20; pack; done; }  # until the background runs end
+TASKS=$(python3 -c "from a3_jax import envs; print(*envs.names())" 2>/dev/null | tail -n 1)
+ablate() {  # ablate "TASK ..." SPECS DIR: one 1000-episode, untimed ablation.py process per task, at once
+  for task in $1; do
+    timeout "$(left $((END - 15)))" python3 benchmarks/ablation.py --tasks "$task" --episodes 1000 --no-timing \
+      --specs "$2" --out "$WORK/$3" > "$WORK/logs/$3_$task.log" 2>&1 &
+  done
+  wait_packing
+}
 
 case "$PHASE" in
 tables)
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.07
-  STOP=$((END - 15))  # leave time to pack
-  for task in $(python3 -c "from a3_jax import envs; print(*envs.names())" 2>/dev/null | tail -n 1); do
-    timeout "$(left $STOP)" python3 benchmarks/main_table.py --episodes 1000 --no-timing --tasks "$task" \
+  for task in $TASKS; do
+    timeout "$(left $((END - 15)))" python3 benchmarks/main_table.py --episodes 1000 --no-timing --tasks "$task" \
       --out "$WORK/main_table" > "$WORK/logs/main_table_$task.log" 2>&1 &
   done
-  while [ -n "$(jobs -r)" ]; do sleep 20; pack; done
+  wait_packing
   grep -h "^[a-z_]*: [0-9]* s$" "$WORK"/logs/*.log ;;
 throughput)
   cp -n benchmarks/results/env_throughput.json benchmarks/results/eval_throughput.json "$WORK/" 2>/dev/null
@@ -51,21 +59,12 @@ scale)
     --batch-sizes $SIZES --repeats 5 --cpu-steps 200 --merge --out "$WORK/env_throughput.json" ;;
 ablation)
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.3
-  for task in push stack; do
-    timeout "$(left $((END - 15)))" python3 benchmarks/ablation.py --tasks "$task" --episodes 1000 --no-timing \
-      --specs a3,a3-released,a3:consensus=mahalanobis,a3:verification=released,a3:bonus_action=true \
-      --out "$WORK/ablation_released" > "$WORK/logs/ablation_$task.log" 2>&1 &
-  done
-  while [ -n "$(jobs -r)" ]; do sleep 20; pack; done ;;
+  ablate "push stack" a3,a3-released,a3:consensus=mahalanobis,a3:verification=released,a3:bonus_action=true \
+    ablation_released ;;
 sweep)
   # The mode stage's scale on every task: paper defaults, ε = 4 with τ = 8, and the released consensus.
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.07
-  for task in $(python3 -c "from a3_jax import envs; print(*envs.names())" 2>/dev/null | tail -n 1); do
-    timeout "$(left $((END - 15)))" python3 benchmarks/ablation.py --tasks "$task" --episodes 1000 --no-timing \
-      --specs a3,a3:cluster_threshold=4:temperature=8,a3:consensus=mahalanobis \
-      --out "$WORK/ablation_sweep" > "$WORK/logs/sweep_$task.log" 2>&1 &
-  done
-  while [ -n "$(jobs -r)" ]; do sleep 20; pack; done ;;
+  ablate "$TASKS" a3,a3:cluster_threshold=4:temperature=8,a3:consensus=mahalanobis ablation_sweep ;;
 determinism)
   # Same seed, four runs of A³ on stack at once: two as is, two with deterministic GPU ops.
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.2
@@ -76,7 +75,7 @@ determinism)
         --episodes 1000 --no-timing --out "$WORK/determinism/${mode}_$run" > "$WORK/logs/determinism_${mode}_$run.log" 2>&1 &
     done
   done
-  while [ -n "$(jobs -r)" ]; do sleep 10; pack; done
+  wait_packing
   for mode in default deterministic; do
     python3 benchmarks/reproducibility.py "$WORK/determinism/${mode}"_[12]/stack__a3.json --out "$WORK/determinism/$mode.json"
   done

@@ -9,7 +9,8 @@ bundled policy. Reported per task and variant: the number of clusters among the 
 size of the dominant mode (the cluster the draft comes from), the share of decisions where every
 sample is a singleton (then the draft is sample 0, by the tie rule: the mode stage is inert), the
 share where a singleton outscores a cluster of several samples (the draft is an outlier: the
-dispersion penalty Disp/τ of the cluster exceeds its log-mass gain), and the mean committed horizon. The clustering threshold ε and temperature τ are the paper's unnamed values
+dispersion penalty Disp/τ of the cluster exceeds its log-mass gain), and the mean committed
+horizon. The paper gives no values for the clustering threshold ε and the temperature τ
 (`A3Config.cluster_threshold`, `temperature`); this is the evidence for choosing them.
 """
 
