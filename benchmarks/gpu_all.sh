@@ -13,14 +13,17 @@
 # file). A warm machine keeps the work folder between calls, so the files measured by an earlier call
 # are kept; on a fresh machine the copies of benchmarks/results/ that travel with the checkout start
 # it, so unpack each call's archive there before the next call if the machine may have gone back.
+#   train       the bundled policies, one process per policy at once (each nominal task and `multi`):
+#               EPISODES expert episodes (default 2000) a task, STEPS optimiser steps (default 30000; multi twice that) at
+#               batch 512; the exported policies go to WORK/checkpoints/<name>/ with training.json.
 # Usage, on the GPU machine from the repository root with the MuJoCo wheels carried in .whl/:
 #     bash benchmarks/gpu_all.sh PHASE OUT [SECONDS]        (default 560 s)
 # Results go to a work folder and are packed into OUT/gpu_results.tgz after every step (the device
 # returns few files and refuses names with '+', which results files have); unpack it here and
 # rebuild the tables with main_table.py --table-only / ablation.py --tasks "" --out DIR.
 source benchmarks/gpu_env.sh
-PHASE=${1:?usage: gpu_all.sh tables|throughput|scale|ablation|sweep|determinism OUT [SECONDS]}
-OUT=${2:?usage: gpu_all.sh tables|throughput|scale|ablation|sweep|determinism OUT [SECONDS]}
+PHASE=${1:?usage: gpu_all.sh train|tables|throughput|scale|ablation|sweep|determinism OUT [SECONDS]}
+OUT=${2:?usage: gpu_all.sh train|tables|throughput|scale|ablation|sweep|determinism OUT [SECONDS]}
 END=$((SECONDS + ${3:-560}))
 WORK=/tmp/a3_gpu_results
 SIZES="1 8 64 512 4096 16384 32768"
@@ -38,6 +41,19 @@ ablate() {  # ablate "TASK ..." SPECS DIR: one 1000-episode, untimed ablation.py
 }
 
 case "$PHASE" in
+train)
+  export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.12
+  STEPS=${STEPS:-30000} EPISODES=${EPISODES:-2000}
+  for task in $(python3 -c "from a3_jax import envs; print(*envs.nominal_names())" | tail -n 1); do
+    timeout "$(left $((END - 20)))" python3 benchmarks/train_bundled.py --tasks "$task" --no-multi --no-progress \
+      --episodes "$EPISODES" --steps "$STEPS" --batch-size 512 --work /tmp/a3_train/$task \
+      --bundle-root "$WORK/checkpoints" > "$WORK/logs/train_$task.log" 2>&1 &
+  done
+  timeout "$(left $((END - 20)))" python3 benchmarks/train_bundled.py --tasks pick_place,stack,peg_insert --no-single \
+    --no-progress --episodes "$EPISODES" --steps "$STEPS" --multi-steps $((2 * STEPS)) --batch-size 512 \
+    --work /tmp/a3_train/multi --bundle-root "$WORK/checkpoints" > "$WORK/logs/train_multi.log" 2>&1 &
+  wait_packing
+  grep -h "val loss" "$WORK"/logs/train_*.log ;;
 tables)
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.07
   for task in $TASKS; do
@@ -80,7 +96,7 @@ determinism)
     python3 benchmarks/reproducibility.py "$WORK/determinism/${mode}"_[12]/stack__a3.json --out "$WORK/determinism/$mode.json"
   done
   python3 benchmarks/reproducibility.py "$WORK"/determinism/{default,deterministic}_1/stack__a3.json ;;
-*) echo "unknown phase $PHASE (tables, throughput, scale, ablation, sweep, determinism)"; exit 2 ;;
+*) echo "unknown phase $PHASE (train, tables, throughput, scale, ablation, sweep, determinism)"; exit 2 ;;
 esac
 pack
 echo "$PHASE done with $(left) s left"
