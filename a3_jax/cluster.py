@@ -8,11 +8,18 @@ Units. The caller passes unit-free states (`a3_jax.commit` divides each induced-
 per-step action std σ_d of that dim, in execution units, times `A3Config.distance_scale`), so
 `d_j = 1` means the two trajectories are one typical action step apart at step j. The paper leaves
 units implicit; in metres every `R_j` would be ≈ `p_{c*}`. Clustering and dispersion use the
-per-step mean distance `D̄ = D/H` (symmetrised), so the threshold and τ keep their meaning across H;
-the medoid, an argmin, is the same under D and D̄.
+per-step mean distance `D̄ = D/H`, symmetrised bit-exactly, so that the graph is undirected.
 
-Clusters are labelled by their smallest member index, so labels are fixed-shape `(K,)` int32 and
-every tie (equal scores, equal medoid costs) resolves to the smallest index.
+Scale. With cumulative states, two samples whose actions differ by Δ (in σ) per dimension are
+`D̄ ≈ P·(H+1)/2·Δ²` apart, so a threshold in D̄ units means a different action difference for every
+H and P. The threshold ε and temperature τ are therefore multiples of a *scale* `s` (same unit as
+D̄): a policy's calibrated typical nearest-neighbour distance between its own samples
+(`nearest_neighbour_scale`, stored with the checkpoint), the decision's own, or 1 (fixed values).
+
+The medoid is the paper's `argmin_{k∈c*} Σ_{k'∈c*} D(k, k')` on the (asymmetric for w ≥ 1) D itself,
+or, as an option, on the symmetrised D̄. Clusters are labelled by their smallest member index, so
+labels are fixed-shape `(K,)` int32 and every tie (equal scores, equal medoid costs) resolves to the
+smallest index.
 """
 
 from typing import NamedTuple
@@ -23,6 +30,8 @@ import jax.numpy as jnp
 Array = jax.Array
 
 METHODS = ("components", "average")
+MEDOIDS = ("paper", "symmetric")
+SCALE_FLOOR = 1e-8  # the smallest mode scale, D̄ units (σ² per step): float32 rounding of close states
 
 
 class ModeConsensus(NamedTuple):
@@ -151,29 +160,85 @@ def consensus(d: Array, labels: Array, cluster: Array, draft_index: Array) -> Ar
     return (size / labels.shape[0]) * jnp.exp(-mean_d)
 
 
+def symmetric_mean_distance(d: Array) -> Array:
+    """`D̄ = (D + Dᵀ)/(2H)` from `d (K, K, H)`, exactly symmetric bit for bit, `(K, K)`.
+
+    Each pair's sum is formed once, above the diagonal, and mirrored (`x + 0` is exact), so no
+    compiler reordering can make D̄[k, k'] and D̄[k', k] differ in the last bit.
+    """
+    big_d = jnp.sum(d, axis=-1)
+    k = big_d.shape[0]
+    upper = jnp.arange(k)[:, None] < jnp.arange(k)[None, :]
+    pairs = jnp.where(upper, big_d + big_d.T, 0.0)
+    return (pairs + pairs.T) / (2 * d.shape[-1])
+
+
+def nearest_neighbour_scale(dist: Array) -> Array:
+    """The median over samples of the distance to their nearest other sample, `()` float32.
+
+    Args:
+      dist: `(..., K, K)` symmetric distances with zero diagonal (non-finite entries ignored); leading
+        axes are pooled (a policy's calibration passes many decisions at once).
+
+    Returns:
+      the median nearest-neighbour distance: the typical within-mode spread of the samples, the unit
+      of ε and τ. 1 where fewer than two finite samples exist.
+    """
+    k = dist.shape[-1]
+    off = jnp.where(jnp.eye(k, dtype=bool) | ~jnp.isfinite(dist), jnp.inf, dist)
+    nearest = jnp.min(off, axis=-1).reshape(-1)
+    finite = jnp.isfinite(nearest)
+    count = jnp.sum(finite)
+    ordered = jnp.sort(jnp.where(finite, nearest, jnp.inf))
+    lo = ordered[jnp.maximum(count - 1, 0) // 2]
+    hi = ordered[jnp.maximum(count, 1) // 2]
+    median = jnp.where(count % 2 == 1, lo, 0.5 * (lo + hi))
+    return jnp.where(count >= 1, median, 1.0).astype(jnp.float32)
+
+
+def paper_medoid_cost(d: Array) -> Array:
+    """The paper's `D(k, k') = Σ_j d_j(k, k')`, `(K, K)`, not symmetrised (asymmetric for w ≥ 1)."""
+    return jnp.sum(d, axis=-1)
+
+
 def mode_consensus(states: Array, *, window: int, threshold: float, temperature: float,
-                   method: str = "components") -> ModeConsensus:
+                   method: str = "components", scale: Array | float | None = 1.0,
+                   medoid_rule: str = "paper") -> ModeConsensus:
     """The whole of stage 3 on unit-free induced states `(K, H, P)`.
+
+    Args:
+      states: `(K, H, P)` unit-free induced states.
+      window: w of the time-aligned distance.
+      threshold, temperature: ε and τ, as multiples of `scale`.
+      method: `components` or `average`.
+      scale: the unit `s` of ε and τ (in D̄ units): a policy's calibrated scale, 1.0 for fixed values,
+        or None for this decision's own `nearest_neighbour_scale`; never below `SCALE_FLOOR`.
+      medoid_rule: `paper` (Σ_k' D(k, k') on D) or `symmetric` (on D̄).
 
     Samples with non-finite states never link to others, and clusters holding one score −inf, so a
     diverged sample cannot become the draft while a finite one exists.
     """
     if method not in METHODS:
         raise ValueError(f"cluster method must be one of {METHODS}, got {method!r}")
-    k, h, _ = states.shape
+    if medoid_rule not in MEDOIDS:
+        raise ValueError(f"medoid rule must be one of {MEDOIDS}, got {medoid_rule!r}")
+    k = states.shape[0]
     d = time_aligned_distance(states, window)
     finite = jnp.all(jnp.isfinite(states), axis=(1, 2))
     pair_ok = finite[:, None] & finite[None, :]
-    mean_d = jnp.sum(d, axis=-1) / h
-    dist = jnp.where(pair_ok, 0.5 * (mean_d + mean_d.T), jnp.inf)
-    dist = jnp.where(jnp.eye(k, dtype=bool), 0.0, dist)
+    diagonal = jnp.eye(k, dtype=bool)
+    dist = jnp.where(diagonal, 0.0, jnp.where(pair_ok, symmetric_mean_distance(d), jnp.inf))
+    # Samples of a deterministic mode differ only by rounding; they must link however small the scale.
+    unit = jnp.maximum(nearest_neighbour_scale(dist) if scale is None else scale, SCALE_FLOOR)
     link = link_components if method == "components" else link_average
-    labels = link(dist, threshold)
-    scores = cluster_scores(labels, jnp.where(pair_ok, dist, 0.0), temperature)
+    labels = link(dist, threshold * unit)
+    scores = cluster_scores(labels, jnp.where(pair_ok, dist, 0.0), temperature * unit)
     has_bad = jnp.zeros((k,), bool).at[labels].max(~finite)
     scores = jnp.where(has_bad, -jnp.inf, scores)
     best = jnp.argmax(scores).astype(jnp.int32)
-    draft = medoid(dist, labels, best)
+    cost = dist if medoid_rule == "symmetric" else jnp.where(
+        diagonal, 0.0, jnp.where(pair_ok, paper_medoid_cost(d), jnp.inf))
+    draft = medoid(cost, labels, best)
     return ModeConsensus(draft, consensus(d, labels, best, draft), labels, scores)
 
 

@@ -12,12 +12,13 @@ import jax
 import jax.numpy as jnp
 
 from a3_jax import cluster, integrate, select, verify
-from a3_jax.policy import FlowPolicy, normalization
+from a3_jax.policy import FlowPolicy, Normalization, normalization
 from a3_jax.sample import sample_chunks
 
 Array = jax.Array
 
 CONSENSUS = ("mode", "mahalanobis")
+MODE_SCALES = ("auto", "policy", "decision", "fixed")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -29,13 +30,18 @@ class A3Config:
       num_steps: Euler steps to sample each candidate.
       verify_steps: Euler steps of each verification query (paper: 5 for π0/π0.5).
       window: w, the time-alignment window of the distance, in steps (≥ 0).
-      temperature: τ of the cluster score `S_c = p_c·exp(−Disp(c)/τ)`; Disp is a per-step mean
-        squared distance in action-std units (see `a3_jax.cluster`). The default 2 makes a pair at
-        the linking threshold outscore a singleton (2·e^{−1/2} > 1).
-      cluster_method: `"components"` (single linkage: connected components of `D̄ ≤ threshold`) or
-        `"average"` (average-linkage agglomerative merging while the closest pair is ≤ threshold).
-      cluster_threshold: ε, in the same unit as Disp: trajectories whose mean per-step squared
-        separation is within ε (one action std per step, squared, by default) share a mode.
+      temperature: τ of the cluster score `S_c = p_c·exp(−Disp(c)/τ)`, in units of the mode scale
+        (see `mode_scale`); Disp is the mean pairwise D̄ of the cluster (see `a3_jax.cluster`). The
+        default τ = 2ε makes a pair at the linking threshold outscore a singleton (2·e^{−1/2} > 1).
+      cluster_method: `"components"` (single linkage: connected components of `D̄ ≤ ε`) or
+        `"average"` (average-linkage agglomerative merging while the closest pair is ≤ ε).
+      cluster_threshold: ε, in units of the mode scale: samples whose mean per-step squared
+        separation D̄ is within ε typical nearest-neighbour distances share a mode.
+      mode_scale: the unit of ε and τ. `"policy"`: the policy's calibrated typical nearest-neighbour
+        D̄ between its own K samples (`policy.mode_scale`, stored with the checkpoint, see
+        `a3_jax.calibrate`); `"decision"`: that of this decision's samples; `"fixed"`: 1, i.e. ε and
+        τ in raw D̄ units (σ² per step); `"auto"`: the policy's when it has one, else the decision's.
+      medoid: `"paper"`: `argmin_k Σ_k' D(k, k')` on the paper's D; `"symmetric"`: on D̄.
       distance_scale: the induced-state unit is `distance_scale · σ_d` per dimension.
       delta_scale: δ = `delta_scale · σ_d`; the paper's default δ = σ is 1.0 (ablated: 0.5–1.5).
       gripper_dims: trailing binary gripper dims, excluded from integration and verification.
@@ -58,9 +64,11 @@ class A3Config:
     num_steps: int = 10
     verify_steps: int = 5
     window: int = 1
-    temperature: float = 2.0
+    temperature: float = 4.0
     cluster_method: str = "components"
-    cluster_threshold: float = 1.0
+    cluster_threshold: float = 2.0
+    mode_scale: str = "auto"
+    medoid: str = "paper"
     distance_scale: float = 1.0
     delta_scale: float = 1.0
     gripper_dims: int = 1
@@ -96,6 +104,9 @@ class A3Config:
             (self.rotation in integrate.ROTATIONS,
              f"rotation must be one of {integrate.ROTATIONS}, got {self.rotation!r}"),
             (self.consensus in CONSENSUS, f"consensus must be one of {CONSENSUS}, got {self.consensus!r}"),
+            (self.mode_scale in MODE_SCALES,
+             f"mode_scale must be one of {MODE_SCALES}, got {self.mode_scale!r}"),
+            (self.medoid in cluster.MEDOIDS, f"medoid must be one of {cluster.MEDOIDS}, got {self.medoid!r}"),
             (self.verification in verify.VERIFICATIONS,
              f"verification must be one of {verify.VERIFICATIONS}, got {self.verification!r}"),
             (self.action_scale is None or all(s > 0 for s in self.action_scale),
@@ -107,6 +118,13 @@ class A3Config:
         for name in ("num_samples", "num_steps", "verify_steps", "window", "gripper_dims", "min_horizon"):
             if not isinstance(getattr(self, name), int):
                 raise TypeError(f"A3Config: {name} must be an int, got {getattr(self, name)!r}")
+
+    @classmethod
+    def paper(cls, **overrides) -> "A3Config":
+        """The paper read literally: fixed ε = 1, τ = 2 in D̄ units (σ² per step; the paper gives no
+        values), the paper's medoid, hard-replacement verification with 5 steps."""
+        return cls(**{"mode_scale": "fixed", "cluster_threshold": 1.0, "temperature": 2.0,
+                      "medoid": "paper", **overrides})
 
     @classmethod
     def released(cls, **overrides) -> "A3Config":
@@ -191,6 +209,34 @@ def _check_call(policy: FlowPolicy, config: A3Config, verifier: FlowPolicy | Non
     return max_horizon
 
 
+def unit_free_states(chunks: Array, norm: Normalization, config: A3Config) -> Array:
+    """Stage 2 in A³'s distance unit: `(K, H, A)` normalised chunks -> `(K, H, P)` induced states,
+    each continuous dim divided by `distance_scale · σ_d · action_scale_d` (one typical action step)."""
+    a = chunks.shape[-1]
+    scale = jnp.ones((a,)) if config.action_scale is None else jnp.asarray(config.action_scale)
+    states = integrate.induced_states(norm.denormalize(chunks) * scale,
+                                      gripper_dims=config.gripper_dims, rotation=config.rotation,
+                                      absolute=config.absolute)
+    continuous = a - config.gripper_dims
+    return states / (config.distance_scale * norm.std[:continuous] * scale[:continuous])
+
+
+def mode_scale(policy: FlowPolicy, config: A3Config) -> float | None:
+    """The unit of ε and τ for `cluster.mode_consensus`: a float, or None for the decision's own.
+
+    Raises ValueError for `mode_scale="policy"` when the policy declares no calibrated scale.
+    """
+    calibrated = getattr(policy, "mode_scale", None)
+    if config.mode_scale == "fixed":
+        return 1.0
+    if config.mode_scale == "decision" or (config.mode_scale == "auto" and calibrated is None):
+        return None
+    if calibrated is None:
+        raise ValueError("A3Config.mode_scale='policy' but the policy has no calibrated mode_scale; "
+                         "calibrate it with a3_jax.calibrate.mode_scale, or use 'decision' or 'fixed'")
+    return float(calibrated)
+
+
 def _checked_velocity(policy: FlowPolicy, params: Any, ctx: Any, name: str):
     """`velocity_fn(x_t, t)` on one context, its output shape and dtype checked at trace time."""
 
@@ -231,16 +277,13 @@ def commit(params: Any, obs: Any, key: Array, *, policy: FlowPolicy, config: A3C
 
     chunks = sample_chunks(_checked_velocity(policy, params, ctx, "policy"), sample_key,
                            config.num_samples, h, a, config.num_steps, config.unroll)
-    scale = jnp.ones((a,)) if config.action_scale is None else jnp.asarray(config.action_scale)
-    states = integrate.induced_states(norm.denormalize(chunks) * scale,
-                                      gripper_dims=config.gripper_dims, rotation=config.rotation,
-                                      absolute=config.absolute)
+    states = unit_free_states(chunks, norm, config)
     continuous = a - config.gripper_dims
-    states = states / (config.distance_scale * norm.std[:continuous] * scale[:continuous])
     if config.consensus == "mode":
         mode = cluster.mode_consensus(states, window=config.window,
                                       threshold=config.cluster_threshold,
-                                      temperature=config.temperature, method=config.cluster_method)
+                                      temperature=config.temperature, method=config.cluster_method,
+                                      scale=mode_scale(policy, config), medoid_rule=config.medoid)
     else:
         mode = cluster.mahalanobis_consensus(states)
     draft = chunks[mode.draft_index]

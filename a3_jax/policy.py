@@ -45,8 +45,9 @@ class FlowPolicy(Protocol):
     normalised action units and openpi's time convention (see `a3_jax.flow`).
 
     Optional, found by attribute: `normalization(params) -> Normalization` (identity if absent);
-    `attention(params, ctx, x_t, t) -> (heads, H, H)` action self-attention, for attention-based
-    baselines. Implementations must be hashable (they are static arguments of jitted functions).
+    `mode_scale` (float: the calibrated unit of A³'s ε and τ, see `a3_jax.calibrate`);
+    `default_horizon` (int: the execution horizon fixed in advance, the paper's "Original").
+    Implementations must be hashable (they are static arguments of jitted functions).
     """
 
     horizon: int
@@ -86,6 +87,14 @@ class FlaxPolicy:
     encode_method: str = "encode"
     velocity_method: str = "velocity"
     attention_method: str | None = None
+    mode_scale: float | None = None
+    default_horizon: int | None = None
+
+    def __post_init__(self):
+        if self.mode_scale is not None and not self.mode_scale > 0:
+            raise ValueError(f"mode_scale must be > 0, got {self.mode_scale}")
+        if self.default_horizon is not None and not 1 <= self.default_horizon <= self.horizon:
+            raise ValueError(f"default_horizon must be in 1…{self.horizon}, got {self.default_horizon}")
 
     def encode(self, params: PolicyParams, obs: Any) -> Any:
         return self.module.apply(params.variables, obs, method=self.encode_method)

@@ -31,3 +31,5 @@ def test_train_bundled_script(tmp_path, monkeypatch):
     record = models.info("multi")["training"]
     assert record["steps"] == 80 and record["tasks"] == ["push", "lift"]
     assert "train_bundled.py" in record["command"]
+    # Each exported policy declares its default horizon and its calibrated A³ mode scale.
+    assert policy.default_horizon == policy.horizon // 2 and policy.mode_scale > 0

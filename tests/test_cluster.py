@@ -64,7 +64,7 @@ def np_average(dist, thr):
     return labels
 
 
-def np_mode_consensus(s, w, thr, tau, method):
+def np_mode_consensus(s, w, thr, tau, method, medoid="paper"):
     k, h, _ = s.shape
     d = np_distance(s, w)
     big_d = d.sum(-1)
@@ -78,7 +78,10 @@ def np_mode_consensus(s, w, thr, tau, method):
         score = (n / k) * np.exp(-disp / tau)
         if score > best_score * (1 + 1e-6):
             best_score, best = score, members
-    cost = [sum(big_d[a, b] + big_d[b, a] for b in best) for a in best]
+    if medoid == "paper":  # argmin_k Σ_k' D(k, k') on the paper's (asymmetric) D
+        cost = [sum(big_d[a, b] for b in best) for a in best]
+    else:
+        cost = [sum(big_d[a, b] + big_d[b, a] for b in best) for a in best]
     draft = best[int(np.argmin(cost))]
     r = (len(best) / k) * np.exp(-np.mean([d[m, draft] for m in best], axis=0))
     return draft, r, labels
@@ -142,16 +145,17 @@ def test_cluster_scores_match_numpy_and_are_log_space():
     assert np.isfinite(got[[0, 2, 4]]).all()
 
 
+@pytest.mark.parametrize("medoid", ["paper", "symmetric"])
 @pytest.mark.parametrize("method", ["components", "average"])
 @pytest.mark.parametrize("seed", range(8))
-def test_mode_consensus_matches_numpy_on_random_inputs(seed, method):
+def test_mode_consensus_matches_numpy_on_random_inputs(seed, method, medoid):
     # Two or three loose groups so that every branch (merges, several clusters) is exercised.
     centers = random_states(100 + seed, 3, 6, scale=3.0)
     which = np.asarray(jax.random.randint(jax.random.key(seed), (8,), 0, 3))
     s = centers[which] + random_states(seed, 8, 6, scale=0.4)
     got = jax.jit(lambda x: cluster.mode_consensus(x, window=1, threshold=2.0, temperature=2.0,
-                                                   method=method))(s)
-    draft, r, labels = np_mode_consensus(s, 1, 2.0, 2.0, method)
+                                                   method=method, medoid_rule=medoid))(s)
+    draft, r, labels = np_mode_consensus(s, 1, 2.0, 2.0, method, medoid)
     np.testing.assert_array_equal(got.labels, labels)
     assert int(got.draft_index) == draft
     np.testing.assert_allclose(got.consensus, r, rtol=1e-4, atol=1e-6)
@@ -235,3 +239,102 @@ def test_bad_input_is_rejected():
     with pytest.raises(ValueError, match="method"):
         cluster.mode_consensus(jnp.zeros((2, 3, 1)), window=0, threshold=1.0, temperature=1.0,
                                method="kmeans")
+
+
+# ---- the medoid as the paper defines it, and exact ties ----------------------------------------
+
+def test_paper_medoid_on_the_asymmetric_distance():
+    # K = 3, H = 3, P = 1, w = 1: Σ_k' D(k, k') picks 0; the symmetrised D̄ would pick 2.
+    s = np.array([[0.3, 0.8, 0.3], [-1.3, 0.9, 0.4], [-0.5, 0.6, 0.4]])[..., None]
+    big_d = np_distance(s, 1).sum(-1)
+    assert int(np.argmin(big_d.sum(1))) == 0 and int(np.argmin((big_d + big_d.T).sum(1))) == 2
+    run = lambda rule: cluster.mode_consensus(s, window=1, threshold=1e9, temperature=1e9,
+                                              scale=1.0, medoid_rule=rule)
+    assert int(run("paper").draft_index) == 0
+    assert int(run("symmetric").draft_index) == 2
+
+
+def test_symmetrised_distance_is_bit_symmetric_under_jit():
+    for seed in range(20):
+        d = jax.jit(cluster.time_aligned_distance, static_argnums=1)(random_states(seed, 8, 10, 3, 5.0), 2)
+        dist = np.asarray(jax.jit(cluster.symmetric_mean_distance)(d))
+        assert (dist == dist.T).all()
+
+
+@pytest.mark.parametrize("rule", ["paper", "symmetric"])
+def test_medoid_ties_go_to_the_lowest_index_exactly(rule):
+    # Samples 2 and 5 are identical copies at the centre of their mode: an exact tie, decided by index.
+    base = random_states(11, 1, 6, 2)
+    s = np.concatenate([base + 30.0, base + 30.5, base, base + 0.5, base - 0.5, base, base + 30.2, base - 0.4])
+    got = jax.jit(lambda x: cluster.mode_consensus(x, window=1, threshold=5.0, temperature=10.0,
+                                                   scale=1.0, medoid_rule=rule))(s)
+    assert int(got.draft_index) == 2
+    # A two-member mode under the symmetrised rule: both costs are the same float, index 0 wins.
+    fn = jax.jit(lambda x: cluster.mode_consensus(x, window=1, threshold=1e9, temperature=1e9,
+                                                  scale=1.0, medoid_rule="symmetric").draft_index)
+    assert all(int(fn(random_states(100 + seed, 2, 7, 3))) == 0 for seed in range(30))
+
+
+# ---- the calibrated mode stage ------------------------------------------------------------------
+
+def cloud(seed, k=8, h=10, p=3, spread=1.0, center=0.0):
+    """K samples of one mode: a common plan (per decision) plus per-sample noise of std `spread`."""
+    plan = random_states(1000 + seed, 1, h, p, 5.0)
+    return plan + center + random_states(seed, k, h, p, spread)
+
+
+def calibrated_scale(c=1.0):
+    """The policy scale from 32 tight decisions, states multiplied by c (a calibration run)."""
+    dists = [cluster.symmetric_mean_distance(cluster.time_aligned_distance(cloud(s) * c, 1))
+             for s in range(32)]
+    return cluster.nearest_neighbour_scale(jnp.stack(dists))
+
+
+def calibrated_labels(s, scale):
+    return np.asarray(cluster.mode_consensus(s, window=1, threshold=2.0, temperature=4.0, scale=scale).labels)
+
+
+def test_nearest_neighbour_scale_matches_numpy():
+    dist = np.asarray(jax.random.uniform(jax.random.key(3), (5, 7, 7))) * 9
+    dist = dist + dist.transpose(0, 2, 1)
+    dist[:, np.arange(7), np.arange(7)] = 0
+    dist[1, 2, 4] = dist[1, 4, 2] = np.inf
+    off = np.where(np.eye(7, dtype=bool), np.inf, dist)
+    np.testing.assert_allclose(cluster.nearest_neighbour_scale(dist), np.median(off.min(-1)), rtol=1e-6)
+
+
+CASES = {
+    "one mode of 8": (lambda: cloud(40), lambda labels: (labels == 0).all()),
+    "5 + 3 modes": (lambda: np.concatenate([cloud(41, k=5), cloud(41, k=3, center=8.0)[::-1]]),
+                    lambda labels: (labels == [0, 0, 0, 0, 0, 5, 5, 5]).all()),
+    "scattered": (lambda: cloud(42, spread=12.0), lambda labels: (labels == np.arange(8)).all()),
+    "one outlier": (lambda: np.concatenate([cloud(43, k=7), cloud(43, k=1, center=8.0)]),
+                    lambda labels: (labels == [0] * 7 + [7]).all()),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_calibrated_stage_finds_the_modes(case):
+    make, check = CASES[case]
+    labels = calibrated_labels(make(), calibrated_scale())
+    assert check(labels), labels
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("c", [1e-3, 1e-2, 0.1, 10.0, 1e2, 1e3])
+def test_calibrated_labels_are_invariant_to_the_state_units(case, c):
+    s = CASES[case][0]()
+    np.testing.assert_array_equal(calibrated_labels(s * c, calibrated_scale(c)),
+                                  calibrated_labels(s, calibrated_scale()))
+    # The decision's own scale (no calibration) is invariant too.
+    decide = lambda x: np.asarray(cluster.mode_consensus(x, window=1, threshold=2.0, temperature=4.0,
+                                                         scale=None).labels)
+    np.testing.assert_array_equal(decide(s * c), decide(s))
+
+
+def test_decision_scale_separates_modes_and_outliers():
+    for case in ("one mode of 8", "5 + 3 modes", "one outlier"):
+        make, check = CASES[case]
+        labels = np.asarray(cluster.mode_consensus(make(), window=1, threshold=2.0, temperature=4.0,
+                                                   scale=None).labels)
+        assert check(labels), (case, labels)

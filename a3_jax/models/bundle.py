@@ -3,6 +3,8 @@
 A policy directory holds
 
     policy.json     {"format": "a3_jax.policy/1", "model": ModelConfig fields, "checksums": {...},
+                     optional "mode_scale" (A³'s calibrated ε/τ unit) and "default_horizon" (the
+                     execution horizon fixed in advance), read into the policy object,
                      plus free-form metadata: "tasks" (task names in task-id order), "datasets", ...}
     arrays/         orbax arrays: {"variables": {"params", "obs_stats"}, "normalization": {mean, std}}
     training.json   (optional) how it was trained, written by whoever trained it
@@ -12,6 +14,7 @@ optimiser state; `a3_jax.train.checkpoint` holds full training state. Bundled po
 `a3_jax/checkpoints/<name>/` and load with `load(name)`.
 """
 
+import dataclasses
 import importlib.resources
 import pathlib
 import shutil
@@ -96,7 +99,12 @@ def load_policy(directory: PathLike) -> tuple[FlaxPolicy, PolicyParams]:
     expected = jax.eval_shape(lambda: _to_tree(init_params(config, jax.random.key(0))))
     tree = restore_tree(directory / ARRAYS, abstract_tree(expected))
     verify_checksums(tree, meta.get("checksums", {}), directory)
-    return make_policy(config), _from_tree(tree)
+    try:
+        policy = dataclasses.replace(make_policy(config), mode_scale=meta.get("mode_scale"),
+                                     default_horizon=meta.get("default_horizon"))
+    except ValueError as error:
+        raise CheckpointError(f"{directory}: invalid policy.json: {error}") from error
+    return policy, _from_tree(tree)
 
 
 def bundled_root() -> pathlib.Path:

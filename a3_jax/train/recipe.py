@@ -133,11 +133,15 @@ def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = N
                           resume=resume, progress=progress)
     wall = time.perf_counter() - tic
     meta0 = datasets[0].meta
-    directory = save_policy(policy_dir or out / "policy", metrics["model"], params, overwrite=True,
+    model = metrics["model"]
+    gripper_dims = int(meta0.get("gripper_dims", 1))
+    scale = calibrate_mode_scale(model, params, datasets, gripper_dims, jax.random.fold_in(
+        jax.random.key(seed), 1))
+    directory = save_policy(policy_dir or out / "policy", model, params, overwrite=True,
                             tasks=metrics["tasks"], datasets=metrics["datasets"],
-                            gripper_dims=int(meta0.get("gripper_dims", 1)),
-                            action_scale=meta0.get("action_scale"),
-                            control_dt=meta0.get("control_dt"))
+                            gripper_dims=gripper_dims, action_scale=meta0.get("action_scale"),
+                            control_dt=meta0.get("control_dt"), mode_scale=scale,
+                            default_horizon=default_horizon(model.horizon))
     record = {
         **(record or {}),
         "tasks": metrics["tasks"], "steps": metrics["step"], "seed": seed,
@@ -153,6 +157,32 @@ def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = N
     }
     write_json(directory / TRAINING_JSON, record)
     return directory, metrics
+
+
+def default_horizon(horizon: int) -> int:
+    """The execution horizon a policy declares in advance (the paper's "Original"): H/2, at least 1."""
+    return max(1, horizon // 2)
+
+
+def calibrate_mode_scale(model, params, datasets: Sequence[Demos], gripper_dims: int, key,
+                         num_obs: int = 256) -> float:
+    """A³'s mode scale for a trained policy (`a3_jax.calibrate`) on `num_obs` observations spread
+    evenly over the datasets' rows, each zero-padded to the model's obs_dim and tagged with its task id."""
+    import numpy as np
+
+    from a3_jax import calibrate
+    from a3_jax.commit import A3Config
+    from a3_jax.models.policy import make_policy
+
+    per_task = max(1, num_obs // len(datasets))
+    states, tasks = [], []
+    for task_id, demos in enumerate(datasets):
+        rows = np.linspace(0, len(demos.obs) - 1, per_task).astype(int)
+        states.append(np.pad(demos.obs[rows], ((0, 0), (0, model.obs_dim - demos.obs.shape[1]))))
+        tasks.append(np.full((len(rows),), task_id, np.int32))
+    observations = {"state": np.concatenate(states).astype(np.float32), "task": np.concatenate(tasks)}
+    return calibrate.mode_scale(make_policy(model), params, observations, key,
+                                A3Config(gripper_dims=gripper_dims))
 
 
 def suite_tasks() -> list[str]:
