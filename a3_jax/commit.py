@@ -50,6 +50,11 @@ class A3Config:
       bonus_action: released code: at the first failed position commit the verifier's re-decoded
         action (the sequential query's) as one extra step.
       shared_verify_noise: one noise for all verification queries (default: fresh per query).
+      inpainting: how a verification query holds its context at the draft: `"hard"` (replacement
+        before every velocity call, DESIGN §4.4) or `"guided"` (real-time-chunking guidance on the
+        one-step denoised estimate; one vector-Jacobian product per step, not counted in `nfe`).
+        See `a3_jax.verify` and docs/algorithm.md, "Verification inpainting".
+      max_guidance: β, the clip on the guidance weight of `"guided"` (RTC's default 5).
       unroll: unroll both Euler loops into straight-line code (fewer kernel launches on a GPU,
         longer compiles; results are identical).
     """
@@ -73,6 +78,8 @@ class A3Config:
     verification: str = "paper"
     bonus_action: bool = False
     shared_verify_noise: bool = False
+    inpainting: str = "hard"
+    max_guidance: float = 5.0
     unroll: bool = False
 
     def __post_init__(self):
@@ -98,6 +105,9 @@ class A3Config:
             (self.consensus in CONSENSUS, f"consensus must be one of {CONSENSUS}, got {self.consensus!r}"),
             (self.verification in verify.VERIFICATIONS,
              f"verification must be one of {verify.VERIFICATIONS}, got {self.verification!r}"),
+            (self.inpainting in verify.INPAINTINGS,
+             f"inpainting must be one of {verify.INPAINTINGS}, got {self.inpainting!r}"),
+            (self.max_guidance > 0, f"max_guidance must be > 0, got {self.max_guidance}"),
             (self.action_scale is None or all(s > 0 for s in self.action_scale),
              f"action_scale entries must be > 0, got {self.action_scale}"),
         ]
@@ -252,7 +262,8 @@ def commit(params: Any, obs: Any, key: Array, *, policy: FlowPolicy, config: A3C
         _checked_velocity(v_policy, v_params, v_ctx, "verifier"), draft, mode.consensus,
         verify_key, num_steps=config.verify_steps, delta=jnp.full((a,), config.delta_scale),
         continuous_dims=continuous, mode=config.verification,
-        shared_noise=config.shared_verify_noise, unroll=config.unroll)
+        shared_noise=config.shared_verify_noise, unroll=config.unroll,
+        inpainting=config.inpainting, max_guidance=config.max_guidance)
 
     v_inv, v_seq = checked.v_inv, checked.v_seq
     if config.bonus_action:

@@ -95,7 +95,7 @@ def guidance_weight(t: Array, max_guidance: float) -> Array:
 
 
 def guided_inpaint(velocity_fn: VelocityFn, noise: Array, known: Array, weights: Array,
-                   num_steps: int, max_guidance: float = 5.0) -> Array:
+                   num_steps: int, max_guidance: float = 5.0, unroll: bool = False) -> Array:
     """Soft inpainting by guidance on the one-step denoised estimate (real-time-chunking style).
 
     At each step the denoised estimate is `â_0(x_t) = x_t − t·v(x_t, t)`. The guidance direction is
@@ -112,6 +112,7 @@ def guided_inpaint(velocity_fn: VelocityFn, noise: Array, known: Array, weights:
       weights: `(H,)` or `(H, A)` float in [0, 1], W; 1 = follow `known`, 0 = free.
       num_steps: N ≥ 1 (static).
       max_guidance: β, the clip on the guidance weight.
+      unroll: unroll the loop (see `sample`).
 
     Returns:
       `(H, A)` the guided sample (not bit-exact at weighted positions: guidance is soft).
@@ -128,7 +129,7 @@ def guided_inpaint(velocity_fn: VelocityFn, noise: Array, known: Array, weights:
         (g,) = vjp_fn(w * (known - a0))
         return x - dt * (v - guidance_weight(t, max_guidance) * g), None
 
-    x, _ = jax.lax.scan(step, noise, euler_times(num_steps))
+    x, _ = jax.lax.scan(step, noise, euler_times(num_steps), unroll=unroll)
     return x
 
 

@@ -6,6 +6,12 @@ sequential consistency `C_seq_i = {j : j < i}` (Eq. 8). All queries are stacked 
 denoised in one vmapped loop, then each query's re-decoded action at its own position i is checked
 against the draft: `V_i = ∀ continuous d: |ã_{i,d} − a_{i,d}| < δ_d` (Eqs. 7, 9).
 
+Inpainting. `"hard"` (default) replaces the held positions by their noised draft before every
+velocity call (`flow.inpaint`); `"guided"` pulls them toward the draft by real-time-chunking guidance
+on the one-step denoised estimate (`flow.guided_inpaint`, weights = the context mask), which reaches
+the free positions through the model's Jacobian and costs one vector-Jacobian product per step.
+Either way the held positions equal the draft after the last step.
+
 Ranking. "j ranks above i" means `R_j > R_i`, or `R_j = R_i` and `j < i` (the paper's strict `>`
 leaves ties undefined; breaking them by position makes the order total, so exactly one position,
 the first in order, is verified with an empty invariance context).
@@ -21,6 +27,7 @@ from a3_jax import flow
 Array = jax.Array
 
 VERIFICATIONS = ("paper", "released")
+INPAINTINGS = ("hard", "guided")
 
 
 class Verification(NamedTuple):
@@ -64,7 +71,8 @@ def consensus_rank(consensus: Array) -> Array:
 
 
 def reverify(velocity_fn: flow.VelocityFn, draft: Array, masks: Array, noise: Array,
-             num_steps: int, unroll: bool = False) -> Array:
+             num_steps: int, unroll: bool = False, inpainting: str = "hard",
+             max_guidance: float = 5.0) -> Array:
     """Re-decodes the draft under Q contexts in one vmapped inpainting loop.
 
     Args:
@@ -74,11 +82,25 @@ def reverify(velocity_fn: flow.VelocityFn, draft: Array, masks: Array, noise: Ar
       noise: `(Q, H, A)` one noise per query.
       num_steps: verification Euler steps (static).
       unroll: unroll the Euler loop (see `flow.sample`).
+      inpainting: `"hard"` (replacement, `flow.inpaint`) or `"guided"` (`flow.guided_inpaint`).
+      max_guidance: β, the guidance clip of `"guided"`.
 
     Returns:
-      `(Q, H, A)` re-decoded chunks.
+      `(Q, H, A)` re-decoded chunks; held positions equal the draft.
     """
-    return jax.vmap(lambda m, e: flow.inpaint(velocity_fn, e, draft, m, num_steps, unroll))(masks, noise)
+    if inpainting not in INPAINTINGS:
+        raise ValueError(f"inpainting must be one of {INPAINTINGS}, got {inpainting!r}")
+    if not max_guidance > 0:
+        raise ValueError(f"max_guidance must be > 0, got {max_guidance}")
+
+    def one(mask, eps):
+        if inpainting == "hard":
+            return flow.inpaint(velocity_fn, eps, draft, mask, num_steps, unroll)
+        out = flow.guided_inpaint(velocity_fn, eps, draft, mask.astype(draft.dtype), num_steps,
+                                  max_guidance, unroll)
+        return jnp.where(mask[:, None], draft, out)
+
+    return jax.vmap(one)(masks, noise)
 
 
 def accepted(redecoded: Array, draft: Array, positions: Array, delta: Array,
@@ -101,7 +123,8 @@ def stop_at_first_failure(passed: Array, rank: Array) -> Array:
 
 def verify_draft(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, key: Array, *,
                  num_steps: int, delta: Array, continuous_dims: int, mode: str = "paper",
-                 shared_noise: bool = False, unroll: bool = False) -> Verification:
+                 shared_noise: bool = False, unroll: bool = False, inpainting: str = "hard",
+                 max_guidance: float = 5.0) -> Verification:
     """The whole of stage 4.
 
     Args:
@@ -117,6 +140,8 @@ def verify_draft(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, k
         at its first failure (invariance in consensus order, sequential in time order).
       shared_noise: one noise for all queries instead of fresh noise per query.
       unroll: unroll the Euler loop (see `flow.sample`).
+      inpainting: `"hard"` or `"guided"`, how each query holds its context (see `reverify`).
+      max_guidance: β, the guidance clip of `"guided"`.
 
     Returns:
       `Verification`.
@@ -133,7 +158,7 @@ def verify_draft(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, k
         noise = jnp.broadcast_to(jax.random.normal(key, (h, a)), (2 * q, h, a))
     else:
         noise = jax.random.normal(key, (2 * q, h, a))
-    out = reverify(velocity_fn, draft, masks, noise, num_steps, unroll)
+    out = reverify(velocity_fn, draft, masks, noise, num_steps, unroll, inpainting, max_guidance)
     ok = accepted(out, draft, jnp.concatenate([positions, positions]), delta, continuous_dims)
     head = jnp.ones((first,), bool)
     v_inv = jnp.concatenate([head, ok[:q]])

@@ -17,6 +17,7 @@ CONFIGS = {
     "paper": A3Config(),
     "average": A3Config(cluster_method="average"),
     "released": A3Config.released(),
+    "guided": A3Config(inpainting="guided"),
 }
 
 
@@ -38,6 +39,17 @@ def test_agreement_up_to_m_commits_m(m):
     horizons = np.asarray(run(keys(40)))
     assert (horizons >= max(m, 1)).all()  # the agreeing prefix always passes
     assert np.mean(horizons == max(m, 1)) >= 0.85  # the first scattered position fails w.h.p.
+
+
+def test_guided_inpainting_commits_as_hard_on_a_policy_without_coupling():
+    """TargetPolicy's positions do not see each other, so a context cannot change a re-decoding."""
+    policy = TargetPolicy(horizon=8, action_dim=4, scatter_from=3)
+    run = lambda how: jax.jit(jax.vmap(lambda k: commit(
+        None, jnp.zeros(4), k, policy=policy, config=A3Config(inpainting=how))))(keys(16, seed=2))
+    hard, guided = run("hard"), run("guided")
+    np.testing.assert_array_equal(guided.horizon, hard.horizon)
+    np.testing.assert_array_equal(guided.info.v_seq, hard.info.v_seq)
+    assert int(guided.info.nfe[0]) == A3Config().nfe(8)
 
 
 def test_bimodal_policy_drafts_from_the_heavier_mode():
@@ -186,6 +198,8 @@ def test_max_and_min_horizon_clamp():
     ({"cluster_method": "kmeans"}, "cluster_method"),
     ({"consensus": "vote"}, "consensus"),
     ({"num_samples": 2.5}, "int"),
+    ({"inpainting": "soft"}, "inpainting"),
+    ({"max_guidance": 0.0}, "max_guidance"),
 ])
 def test_bad_config_is_rejected(kwargs, match):
     with pytest.raises((ValueError, TypeError), match=match):

@@ -111,6 +111,15 @@ def test_guided_inpaint_pulls_weighted_positions_toward_known():
     np.testing.assert_allclose(flow.guided_inpaint(field, noise, known, 0 * weights, 10), plain, atol=1e-6)
 
 
+def test_guided_inpaint_unrolled_equals_the_loop():
+    keys = jax.random.split(jax.random.key(9), 2)
+    known, noise = jax.random.normal(keys[0], (H, A)), jax.random.normal(keys[1], (H, A))
+    field = lambda x, t: jnp.tanh(x - x.mean(0, keepdims=True)) * t + x
+    weights = jnp.array([1.0, 1.0, 0.0, 0.0, 0.5, 0.0])
+    np.testing.assert_allclose(flow.guided_inpaint(field, noise, known, weights, 5, unroll=True),
+                               flow.guided_inpaint(field, noise, known, weights, 5), rtol=1e-5, atol=1e-6)
+
+
 def test_sample_time_is_beta_1p5_1_on_open_interval():
     t = np.asarray(flow.sample_time(jax.random.key(6), (200_000,)))
     assert t.min() > 0.0009 and t.max() <= 1.0

@@ -163,10 +163,13 @@ def test_a3_options_in_strategy_names_set_the_config_and_name_the_results():
     released = strategies.parse("a3-released:bonus_action=false", policy).config
     assert released == A3Config.released(bonus_action=False)
     assert strategies.parse("a3:max_horizon=none", policy).config.max_horizon is None
+    guided = strategies.parse("a3:inpainting=guided:max_guidance=2", policy).config
+    assert guided == A3Config(inpainting="guided", max_guidance=2.0)
     rejected = [("a3:K=16", "FIELD one of num_samples"), ("a3:delta_scale", "FIELD=VALUE"),
                 ("a3:delta_scale=big", "takes a float"), ("a3:bonus_action=1", "true/false"),
                 ("a3:delta_scale=0", "delta_scale must be > 0"), ("a3:max_horizon=6", "max_horizon must be in 1…5"),
-                ("a3:min_horizon=6:max_horizon=none", "min_horizon must be in 1…5")]
+                ("a3:min_horizon=6:max_horizon=none", "min_horizon must be in 1…5"),
+                ("a3:inpainting=soft", "inpainting must be one of")]
     for spec, message in rejected:
         with pytest.raises(ValueError, match=message):
             strategies.parse(spec, policy)

@@ -120,3 +120,72 @@ def test_unknown_mode_is_rejected():
     with pytest.raises(ValueError, match="verification"):
         verify.verify_draft(lambda x, t: x, jnp.zeros((H, A)), jnp.ones(H), jax.random.key(5),
                             num_steps=3, delta=jnp.ones(A), continuous_dims=A, mode="tree")
+
+
+def coupled_field(x, t):
+    """Couples positions (each is pulled toward the chunk mean), so contexts matter."""
+    return jnp.tanh(x - x.mean(0, keepdims=True)) * t + x
+
+
+@pytest.mark.parametrize("inpainting", verify.INPAINTINGS)
+def test_reverify_holds_the_context_at_the_draft_bit_exactly(inpainting):
+    keys = jax.random.split(jax.random.key(6), 3)
+    draft = jax.random.normal(keys[0], (H, A))
+    masks = jax.random.bernoulli(keys[1], 0.5, (2 * H, H))
+    noise = jax.random.normal(keys[2], (2 * H, H, A))
+    out = verify.reverify(coupled_field, draft, masks, noise, 5, inpainting=inpainting)
+    assert out.shape == (2 * H, H, A)
+    held = np.broadcast_to(np.asarray(masks)[..., None], out.shape)
+    np.testing.assert_array_equal(np.asarray(out)[held], np.broadcast_to(np.asarray(draft), out.shape)[held])
+
+
+def test_guided_reverify_is_one_guided_inpaint_per_query():
+    keys = jax.random.split(jax.random.key(7), 3)
+    draft = jax.random.normal(keys[0], (H, A))
+    masks = jax.random.bernoulli(keys[1], 0.5, (4, H))
+    noise = jax.random.normal(keys[2], (4, H, A))
+    got = verify.reverify(coupled_field, draft, masks, noise, 4, inpainting="guided", max_guidance=2.0)
+    for q in range(4):
+        want = flow.guided_inpaint(coupled_field, noise[q], draft, masks[q].astype(jnp.float32), 4, 2.0)
+        np.testing.assert_allclose(np.asarray(got[q])[~np.asarray(masks[q])],
+                                   np.asarray(want)[~np.asarray(masks[q])], rtol=1e-5, atol=1e-6)
+
+
+def test_guided_differs_from_hard_only_where_the_model_couples_positions():
+    """Empty contexts: both are plain sampling. An elementwise field: the held positions cannot
+    reach the free ones either way, so both re-decode the same. A coupling field: they differ."""
+    keys = jax.random.split(jax.random.key(8), 3)
+    draft = jax.random.normal(keys[0], (H, A)) + 2.0
+    noise = jax.random.normal(keys[2], (3, H, A))
+    masks = jnp.zeros((3, H), bool).at[1, :3].set(True).at[2, 1:].set(True)
+    elementwise = lambda x, t: jnp.sin(x) * t + x
+    for field, differ in ((elementwise, False), (coupled_field, True)):
+        run = lambda how: np.asarray(verify.reverify(field, draft, masks, noise, 5, inpainting=how))
+        hard, guided = run("hard"), run("guided")
+        np.testing.assert_allclose(guided[0], hard[0], atol=1e-6)  # empty context
+        np.testing.assert_allclose(guided[0], flow.sample(field, noise[0], 5), atol=1e-6)
+        free = ~np.asarray(masks[1:])
+        gap = np.abs(guided[1:] - hard[1:])[free]
+        assert (gap.max() > 1e-2) if differ else (gap.max() < 1e-5)
+
+
+def test_guided_verify_draft_jits_and_vmaps():
+    target = jax.random.normal(jax.random.key(9), (H, A))
+    draft = target.at[3, 0].add(2.0)
+    field = lambda x, t: (x - target) / t  # context-free: the verdict is |target − draft| < δ
+    run = jax.jit(jax.vmap(lambda k: verify.verify_draft(
+        field, draft, jnp.linspace(1, 0, H), k, num_steps=5, delta=jnp.ones(A), continuous_dims=A - 1,
+        inpainting="guided")))
+    out = run(jax.random.split(jax.random.key(10), 3))
+    assert out.v_inv.shape == out.v_seq.shape == (3, H) and out.redecoded_seq.shape == (3, H, A)
+    want = np.array([True, True, True, False, True, True])
+    np.testing.assert_array_equal(out.v_inv, np.broadcast_to(want, (3, H)))
+    np.testing.assert_array_equal(out.v_seq, np.broadcast_to(want, (3, H)))
+
+
+def test_bad_inpainting_is_rejected():
+    args = (lambda x, t: x, jnp.zeros((H, A)), jnp.zeros((1, H), bool), jnp.zeros((1, H, A)), 3)
+    with pytest.raises(ValueError, match="inpainting"):
+        verify.reverify(*args, inpainting="soft")
+    with pytest.raises(ValueError, match="max_guidance"):
+        verify.reverify(*args, inpainting="guided", max_guidance=0.0)
