@@ -5,7 +5,7 @@
 #   throughput  timed, the device to itself: env throughput of pick_place at batch 1 … 32768, then
 #               eval throughput with the policy in the loop at 8192 and 32768.
 #   scale       timed: env throughput of the other nominal tasks at batch 1 … 32768.
-#   sweep       A³ with ε = 4, τ = 8 and with the released consensus against the defaults, every task.
+#   sweep       the retrained policies: the fixed grid and A³ variants, every task, 1000 episodes.
 #   determinism whether two runs with one seed give the same episodes, with and without
 #               --xla_gpu_deterministic_ops (four processes at once).
 #   ablation    the released options of the authors' code, one at a time, on push and stack (1000 episodes).
@@ -78,9 +78,22 @@ ablation)
   ablate "push stack" a3,a3-released,a3:consensus=mahalanobis,a3:verification=released,a3:bonus_action=true \
     ablation_released ;;
 sweep)
-  # The mode stage's scale on every task: paper defaults, ε = 4 with τ = 8, and the released consensus.
-  export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.07
-  ablate "$TASKS" a3,a3:cluster_threshold=4:temperature=8,a3:consensus=mahalanobis ablation_sweep ;;
+  # The retrained policies (this machine's train phase, when it ran here) against the fixed grid,
+  # 1000 episodes, one process per task and strategy: every task gets the grid, A³'s default and
+  # the paper-literal A³; nominal tasks also guided verification, the decision's own mode scale and
+  # the released code. Each results file is TASK__SPEC.json (main_table.py --table-only joins them).
+  if [ -d "$WORK/checkpoints" ]; then cp -r "$WORK/checkpoints/." a3_jax/checkpoints/; fi
+  export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.05
+  for task in $TASKS; do
+    specs="fixed-grid a3 a3-paper"
+    case $task in *_dynamic) ;; *) specs="$specs a3:inpainting=guided a3:mode_scale=decision a3-released" ;; esac
+    for spec in $specs; do
+      timeout "$(left $((END - 15)))" python3 -m a3_jax.cli eval --task "$task" --strategy "$spec" --episodes 1000 \
+        --no-timing --out "$WORK/sweep" > "$WORK/logs/sweep_${task}_${spec//[:=]/-}.log" 2>&1 &
+    done
+  done
+  wait_packing
+  ls "$WORK/sweep" | wc -l ;;
 determinism)
   # Same seed, four runs of A³ on stack at once: two as is, two with deterministic GPU ops.
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.2

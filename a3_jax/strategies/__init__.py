@@ -8,7 +8,9 @@ from a3_jax.strategies.a3 import A3
 from a3_jax.strategies.base import SampleInfo, Strategy
 from a3_jax.strategies.fixed import Fixed, FixedState, grid_states, sample_chunk
 
-CHOICES = ("a3", "a3-released", "a3:FIELD=VALUE[:FIELD=VALUE…]", "fixed:L (L in 1…H)", "fixed-grid")
+CHOICES = ("a3", "a3-paper", "a3-released", "a3:FIELD=VALUE[:FIELD=VALUE…]", "fixed:L (L in 1…H)",
+           "fixed-grid")
+PRESETS = {"a3": A3Config, "a3-paper": A3Config.paper, "a3-released": A3Config.released}
 # A3Config fields that a strategy name may set (action_scale is the task's, not an experiment's).
 OVERRIDABLE = tuple(f.name for f in dataclasses.fields(A3Config)
                     if f.name not in ("action_scale", "num_steps"))
@@ -30,12 +32,12 @@ def _value(field: str, text: str, default):
 
 
 def a3_config(spec: str, num_steps: int = 10) -> A3Config:
-    """The `A3Config` of `a3`, `a3-released` or either with `:field=value` overrides.
+    """The `A3Config` of `a3`, `a3-paper`, `a3-released` or any of them with `:field=value` overrides.
 
     e.g. `a3:delta_scale=0.5:num_samples=16`, `a3-released:bonus_action=false`, `a3:max_horizon=1`.
     """
     base, *pairs = spec.split(":")
-    make = A3Config.released if base == "a3-released" else A3Config
+    make = PRESETS[base]
     overrides = {}
     for pair in pairs:
         field, sep, text = pair.partition("=")
@@ -47,14 +49,15 @@ def a3_config(spec: str, num_steps: int = 10) -> A3Config:
 
 
 def parse(spec: str, policy: FlowPolicy, num_steps: int = 10) -> Strategy:
-    """A strategy from its command-line name: `a3`, `a3-released`, `a3:FIELD=VALUE…`, `fixed:L`, `fixed-grid`.
+    """A strategy from its command-line name: `a3`, `a3-paper`, `a3-released`, `a3:FIELD=VALUE…`,
+    `fixed:L`, `fixed-grid`.
 
     `fixed-grid` is `Fixed(horizon=None)`: the horizon comes from per-environment state, so one run
     covers l = 1 … H (use `grid_states`). Unknown names or horizons outside 1 … H raise ValueError
     naming the valid choices; so do unknown or ill-typed A³ options (see `a3_config`).
     """
     h = policy.horizon
-    if spec.split(":")[0] in ("a3", "a3-released"):
+    if spec.split(":")[0] in PRESETS:
         config = a3_config(spec, num_steps)
         config.max_horizon_for(h)  # fails here, before any compilation, rather than at trace time
         return A3(policy, config, spec)
