@@ -24,40 +24,58 @@ import jax
 
 from a3_jax import envs
 from a3_jax.eval import plots
-from a3_jax.eval.evaluate import best_fixed, held_out_verdict, verdict
+from a3_jax.eval.evaluate import best_fixed, default_verdict, held_out_verdict, verdict
 from a3_jax.eval.run import evaluate_task, results_name, results_present
 
 SPECS = ["a3", "fixed-grid"]
 
 
-def markdown(per_task: dict[str, list[dict]], info: dict) -> str:
-    lines = [f"# Main table: A³ against the fixed-horizon grid",
+def default_horizon(info: dict, task: str, horizon: int) -> int:
+    """The policy's declared default horizon from the task's results meta (older files: H/2)."""
+    declared = info["tasks"].get(task, {}).get("default_horizon")
+    return int(declared) if declared else max(1, horizon // 2)
+
+
+def markdown(per_task: dict[str, list[dict]], info: dict, a3_spec: str = "a3") -> str:
+    lines = [f"# Main table: A³ against the default horizon and the fixed-horizon grid",
              "",
              f"Device: {info['device']} ({info['platform']}), jax {info['jax']}, {info['date']}; "
              f"{info['episodes']} episodes per cell, every strategy on the same episodes; "
-             "success ± half-width of the 95 % Wilson interval. Best fixed = the l with the highest "
-             "success on this task (ties: fewer calls); choosing it after the fact favours fixed. Verdict: "
-             "win/loss when the exact paired McNemar test on the same episodes gives p < 0.05 (p shown), "
-             "else tie; without per-episode outcomes (p = –), when the 95 % intervals do not overlap. "
-             "Held out: l chosen on the even episodes, A³ against it on the odd ones (same test), "
-             "which removes the after-the-fact choice. Produced by `python benchmarks/main_table.py`.",
+             "success ± half-width of the 95 % Wilson interval. A³ = `" + a3_spec + "`. Default = the "
+             "execution horizon the policy declares in advance (the paper's \"Original\", H/2). Best "
+             "fixed = the l with the highest success on this task (ties: fewer calls); choosing it after "
+             "the fact favours fixed. Verdicts: win/loss when the exact paired McNemar test on the same "
+             "episodes gives p < 0.05 (p shown), else tie; without per-episode outcomes (p = –), when "
+             "the 95 % intervals do not overlap. Held out: l chosen on the even episodes, A³ against it "
+             "on the odd ones (same test). NFE/ep: velocity evaluations per episode (network work). "
+             "Produced by `python benchmarks/main_table.py`.",
              "",
-             "| task | best fixed l | success (best fixed) | calls/ep | A³ success | A³ mean l* | A³ calls/ep | verdict | held out: l, verdict | fixed-grid success l=1…H |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "| task | default l | its success | its calls/ep | A³ success | A³ mean l* | A³ calls/ep | "
+             "A³ NFE/ep (default's) | vs default | best fixed l: success, calls/ep | vs best | "
+             "held out: l, verdict | fixed-grid success l=1…H |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
 
     def pct(r):
         return f"{100 * r['success_rate']:.1f} ± {50 * (r['ci95_high'] - r['ci95_low']):.1f}"
 
+    def judged(result):
+        return "–" if result is None else f"{result[0]} (p = {'–' if result[1] is None else f'{result[1]:.3f}'})"
+
     for task, rows in per_task.items():
+        fixed = [r for r in rows if r["strategy"].startswith("fixed:")]
+        a3 = next(r for r in rows if r["strategy"] == a3_spec)
         best = best_fixed(rows)
-        a3 = next(r for r in rows if r["strategy"] == "a3")
-        outcome, p = verdict(a3, best)
-        held = held_out_verdict(rows)
-        held = "–" if held is None else f"{held[2].split(':')[1]}, {held[0]} (p = {held[1]:.3f})"
-        grid = " / ".join(f"{100 * r['success_rate']:.0f}" for r in rows if r["strategy"].startswith("fixed:"))
-        lines.append(f"| {task} | {best['strategy'].split(':')[1]} | {pct(best)} | {best['forward_calls']:.1f} "
-                     f"| {pct(a3)} | {a3['mean_horizon']:.2f} | {a3['forward_calls']:.1f} | "
-                     f"{outcome} (p = {'–' if p is None else f'{p:.3f}'}) | {held} | {grid} |")
+        l0 = default_horizon(info, task, len(fixed))
+        default = next(r for r in fixed if r["strategy"] == f"fixed:{l0}")
+        held = held_out_verdict(rows, a3=a3_spec)
+        held = "–" if held is None else f"{held[2].split(':')[1]}, {judged(held[:2])}"
+        grid = " / ".join(f"{100 * r['success_rate']:.0f}" for r in fixed)
+        lines.append(
+            f"| {task} | {l0} | {pct(default)} | {default['forward_calls']:.1f} | {pct(a3)} | "
+            f"{a3['mean_horizon']:.2f} | {a3['forward_calls']:.1f} | "
+            f"{a3['nfe_per_episode']:.0f} ({default['nfe_per_episode']:.0f}) | "
+            f"{judged(default_verdict(rows, l0, a3=a3_spec))} | {best['strategy'].split(':')[1]}: "
+            f"{pct(best)}, {best['forward_calls']:.1f} | {judged(verdict(a3, best))} | {held} | {grid} |")
     return "\n".join(lines) + "\n"
 
 
@@ -67,24 +85,31 @@ def main() -> None:
     parser.add_argument("--tasks", default=None, help="comma-separated (default: every registered task)")
     parser.add_argument("--out", default="benchmarks/results/main_table")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--a3", default="a3", help="the A³ strategy of the table (default: a3)")
     parser.add_argument("--no-timing", action="store_true",
                         help="skip the per-decision latency (e.g. when other jobs share the device)")
     parser.add_argument("--table-only", action="store_true",
                         help="evaluate nothing: rebuild the table and plots from the results files under --out")
     args = parser.parse_args()
     out = Path(args.out)
+    specs = [args.a3, "fixed-grid"]
     tasks = [] if args.table_only else args.tasks.split(",") if args.tasks else list(envs.names())
     for task in tasks:
         start = time.perf_counter()
-        path = evaluate_task(task, SPECS, episodes=args.episodes, seed=args.seed,
+        path = evaluate_task(task, specs, episodes=args.episodes, seed=args.seed,
                              out_dir=out, timing=not args.no_timing, progress=lambda line: None)
         plots.plot_results(path)
         print(f"{task}: {time.perf_counter() - start:.0f} s", flush=True)
-    per_task, info = results_present(out, SPECS)
+    per_task, info = results_present(out, specs)
     if args.table_only:
         for task in per_task:
-            plots.plot_results(out / f"{results_name(task, SPECS, None)}.json")
-    (out / "main_table.md").write_text(markdown(per_task, info))
+            together = out / f"{results_name(task, specs, None)}.json"
+            for path in [together] if together.exists() else [
+                    out / f"{results_name(task, [s], None)}.json" for s in specs]:
+                plots.plot_results(path)
+    if not per_task:
+        raise SystemExit(f"no results files for {specs} under {out}")
+    (out / "main_table.md").write_text(markdown(per_task, info, args.a3))
     (out / "main_table.json").write_text(json.dumps({"meta": info, "rows": per_task}, indent=1))
     print((out / "main_table.md").read_text())
 

@@ -3,7 +3,8 @@
 import jax
 import pytest
 
-from a3_jax.eval.evaluate import best_fixed, evaluate, held_out_verdict, verdict
+from a3_jax.eval.evaluate import (best_fixed, choose_on_even, default_verdict, evaluate,
+                                  held_out_verdict, verdict)
 from toy_env import PointPolicy, PointReach
 
 
@@ -81,3 +82,32 @@ def test_held_out_verdict_chooses_l_on_even_episodes_and_compares_on_odd():
     f3 = f2 | {"strategy": "fixed:3", "forward_calls": 5.0}
     assert held_out_verdict([f2, f3, a3])[2] == "fixed:3"
     assert held_out_verdict([{k: v for k, v in r.items() if k != "outcomes"} for r in rows]) is None
+
+
+def test_default_verdict_pairs_a3_with_the_declared_horizon():
+    a3 = _row(_outcomes(30, set(range(20)))) | {"strategy": "a3"}
+    f5 = _row(_outcomes(30, set(range(5)))) | {"strategy": "fixed:5"}
+    f3 = _row(_outcomes(30, set(range(25)))) | {"strategy": "fixed:3"}
+    assert default_verdict([a3, f5, f3], 5)[0] == "A³ wins"
+    assert default_verdict([a3, f5, f3], 3) == ("tie", pytest.approx(0.0625))  # 5 discordant pairs
+    assert default_verdict([a3, f3], 5) is None
+    assert default_verdict([a3 | {"strategy": "a3-paper"}, f5], 5, a3="a3-paper")[0] == "A³ wins"
+
+
+def test_choose_on_even_chooses_and_reports_on_disjoint_episodes():
+    even, odd = set(range(0, 40, 2)), set(range(1, 40, 2))
+    # "a" is better on the even episodes of both tasks, "b" on the odd ones: the choice is "a",
+    # and the report shows what "a" does on episodes the choice never saw.
+    rows = {task: [_row(_outcomes(40, even)) | {"strategy": "a", "forward_calls": 9.0},
+                   _row(_outcomes(40, odd)) | {"strategy": "b", "forward_calls": 3.0}]
+            for task in ("push", "stack")}
+    chosen, summary = choose_on_even(rows, ["a", "b"])
+    assert chosen == "a"
+    a = summary[0]
+    assert (a["even_successes"], a["odd_successes"], a["odd_episodes"]) == (40, 0, 40)
+    assert a["per_task"]["push"] == (1.0, 0.0)
+    # A tie on the even episodes goes to fewer forward calls.
+    tied = {t: [r | {"outcomes": _outcomes(40, even)} for r in rs] for t, rs in rows.items()}
+    assert choose_on_even(tied, ["a", "b"])[0] == "b"
+    with pytest.raises(ValueError, match="no per-episode outcomes"):
+        choose_on_even(rows, ["a", "c"])

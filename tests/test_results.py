@@ -132,7 +132,16 @@ def test_tables_take_provenance_from_the_results_files_not_the_building_machine(
     assert list(per_task) == ["reach", "push"]  # registry order
     assert info["device"] == "NVIDIA H100 80GB HBM3 / NVIDIA H200" and info["platform"] == "gpu"
     assert info["episodes"] == "1000" and info["date"] == "2026-01-01 09:00:00 … 2026-01-02 10:00:00"
-    assert merged_meta([{"date": "d"}])["date"] == "d" and results_present(tmp_path / "none", ["a3"]) == ({}, merged_meta([]))
+    assert info["tasks"]["push"]["device"] == "NVIDIA H200"
+    assert merged_meta([{"date": "d"}])["date"] == "d"
+    assert results_present(tmp_path / "none", ["a3"]) == ({}, {**merged_meta([]), "tasks": {}})
+    # One file per strategy (parallel runs) joins into the task's rows; a task missing one is left out.
+    for spec in ("a3", "fixed-grid"):
+        results.write(tmp_path / "split" / f"{results_name('stack', [spec], None)}.json",
+                      {"episodes": 10}, [{"strategy": spec}], None)
+    results.write(tmp_path / "split" / f"{results_name('push', ['a3'], None)}.json", {}, rows, None)
+    per_task, _ = results_present(tmp_path / "split", ["a3", "fixed-grid"])
+    assert per_task == {"stack": [{"strategy": "a3"}, {"strategy": "fixed-grid"}]}
 
 
 def test_reproducibility_counts_the_episodes_two_runs_disagree_on(tmp_path):

@@ -110,19 +110,72 @@ def verdict(a3: dict, fixed: dict, alpha: float = 0.05) -> tuple[str, float | No
     return "tie", None
 
 
-def held_out_verdict(rows: list[dict], alpha: float = 0.05) -> tuple[str, float, str] | None:
+def held_out_verdict(rows: list[dict], alpha: float = 0.05,
+                     a3: str = "a3") -> tuple[str, float, str] | None:
     """A³ against the fixed horizon chosen on other episodes: (verdict, p, the chosen strategy).
 
     `best_fixed` picks l on the same episodes it is then compared on, which favours it. Here l is
-    chosen on the even episodes (most successes; ties: fewer forward calls) and A³ is compared with
-    it on the odd ones by the paired McNemar test. None without per-episode outcomes.
+    chosen on the even episodes (most successes; ties: fewer forward calls) and the A³ row named
+    `a3` is compared with it on the odd ones by the paired McNemar test. None without per-episode
+    outcomes.
     """
-    a3 = next((r for r in rows if r["strategy"] == "a3"), None)
+    ours = next((r for r in rows if r["strategy"] == a3), None)
     fixed = [r for r in rows if r["strategy"].startswith("fixed:")]
-    if a3 is None or not fixed or not a3.get("outcomes") or not all(r.get("outcomes") for r in fixed):
+    if ours is None or not fixed or not ours.get("outcomes") or not all(r.get("outcomes") for r in fixed):
         return None
     chosen = max(fixed, key=lambda r: (r["outcomes"][0::2].count("1"), -r["forward_calls"]))
-    return (*_paired_verdict(a3["outcomes"][1::2], chosen["outcomes"][1::2], alpha), chosen["strategy"])
+    return (*_paired_verdict(ours["outcomes"][1::2], chosen["outcomes"][1::2], alpha), chosen["strategy"])
+
+
+def choose_on_even(per_task: dict[str, list[dict]], candidates: list[str]) -> tuple[str, list[dict]]:
+    """The candidate with the most successes on the even episodes, summed over tasks, and the
+    odd-episode numbers it is reported on (choosing and reporting on disjoint episodes).
+
+    Ties: fewer forward calls per episode (summed over tasks), then the order of `candidates`.
+
+    Args:
+      per_task: rows by task, each row with per-episode `outcomes`; every candidate on every task.
+      candidates: strategy names (e.g. A³ variants).
+
+    Returns:
+      `(chosen, summary)`: summary has one dict per candidate with `even_successes`, `odd_successes`,
+      `odd_episodes` and `forward_calls` over all tasks, and per task `{task: (even rate, odd rate)}`.
+    """
+    if not candidates:
+        raise ValueError("choose_on_even needs at least one candidate")
+    summary = []
+    for name in candidates:
+        rows = []
+        for task, task_rows in per_task.items():
+            row = next((r for r in task_rows if r["strategy"] == name), None)
+            if row is None or not row.get("outcomes"):
+                raise ValueError(f"{task}: no per-episode outcomes for {name!r}")
+            rows.append((task, row))
+        even = {task: r["outcomes"][0::2] for task, r in rows}
+        odd = {task: r["outcomes"][1::2] for task, r in rows}
+        summary.append({
+            "strategy": name,
+            "even_successes": sum(o.count("1") for o in even.values()),
+            "odd_successes": sum(o.count("1") for o in odd.values()),
+            "odd_episodes": sum(len(o) for o in odd.values()),
+            "forward_calls": sum(r["forward_calls"] for _, r in rows),
+            "per_task": {task: (even[task].count("1") / max(len(even[task]), 1),
+                                odd[task].count("1") / max(len(odd[task]), 1)) for task, _ in rows},
+        })
+    best = max(range(len(summary)), key=lambda i: (summary[i]["even_successes"],
+                                                   -summary[i]["forward_calls"], -i))
+    return candidates[best], summary
+
+
+def default_verdict(rows: list[dict], default_horizon: int, alpha: float = 0.05,
+                    a3: str = "a3") -> tuple[str, float] | None:
+    """A³ (the row named `a3`) against the policy's default horizon `fixed:L` fixed in advance
+    (the paper's "Original"), paired on the same episodes; None if either row or outcomes are missing."""
+    ours = next((r for r in rows if r["strategy"] == a3), None)
+    default = next((r for r in rows if r["strategy"] == f"fixed:{default_horizon}"), None)
+    if ours is None or default is None or not ours.get("outcomes") or not default.get("outcomes"):
+        return None
+    return _paired_verdict(ours["outcomes"], default["outcomes"], alpha)
 
 
 def _paired_verdict(ours: str, theirs: str, alpha: float) -> tuple[str, float]:

@@ -16,13 +16,29 @@ def results_name(task: str, specs: list[str], perturb: str | None) -> str:
 
 
 def results_present(out_dir: str | Path, specs: list[str]) -> tuple[dict[str, list[dict]], dict]:
-    """The rows of every task's `specs` results file under `out_dir` (tasks in registry order), so a
-    table can be built over several runs, and their provenance merged (`merged_meta`)."""
+    """The rows of every task's `specs` under `out_dir` (tasks in registry order), so a table can be
+    built over several runs, and their provenance merged (`merged_meta`).
+
+    A task's rows come from its file of all `specs` together (`TASK__A+B.json`) or, failing that,
+    from one file per spec (`TASK__A.json`, `TASK__B.json`, e.g. run as parallel processes); a task
+    that lacks any of them is left out. The files' metas are returned merged, and each task's own
+    under `info["tasks"][task]` (its policy's `default_horizon` among them).
+    """
     from a3_jax import envs
 
-    paths = {task: Path(out_dir) / f"{results_name(task, specs, None)}.json" for task in envs.names()}
-    files = {task: results.read(path) for task, path in paths.items() if path.exists()}
-    return {task: f["rows"] for task, f in files.items()}, merged_meta([f["meta"] for f in files.values()])
+    per_task, metas = {}, {}
+    for task in envs.names():
+        together = Path(out_dir) / f"{results_name(task, specs, None)}.json"
+        paths = [together] if together.exists() else [
+            Path(out_dir) / f"{results_name(task, [spec], None)}.json" for spec in specs]
+        if not all(path.exists() for path in paths):
+            continue
+        files = [results.read(path) for path in paths]
+        per_task[task] = [row for f in files for row in f["rows"]]
+        metas[task] = files[0]["meta"]
+    info = merged_meta(list(metas.values()))
+    info["tasks"] = metas
+    return per_task, info
 
 
 def merged_meta(metas: list[dict]) -> dict:
@@ -67,7 +83,9 @@ def evaluate_task(task: str, specs: list[str], *, episodes: int, seed: int = 0,
     if best is not None:
         progress(f"best fixed horizon: {best['strategy']} ({100 * best['success_rate']:.1f} %)")
     meta = evaluation.meta(task=task, perturb=perturb or "", policy=setup.policy_name, seed=seed,
-                           episodes=episodes, horizon=setup.policy.horizon, num_steps=num_steps,
+                           episodes=episodes, horizon=setup.policy.horizon,
+                           default_horizon=getattr(setup.policy, "default_horizon", None),
+                           mode_scale=getattr(setup.policy, "mode_scale", None), num_steps=num_steps,
                            strategies=specs, wall_s=timings)
     path = Path(out_dir) / f"{results_name(task, specs, perturb)}.json"
     return results.write(path, meta, rows, traces)
