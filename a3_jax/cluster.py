@@ -177,20 +177,54 @@ def mode_consensus(states: Array, *, window: int, threshold: float, temperature:
     return ModeConsensus(draft, consensus(d, labels, best, draft), labels, scores)
 
 
+def mahalanobis_confidence(states: Array, eps: float = 1e-6) -> Array:
+    """Per-step confidence of each sample against the K-sample Gaussian (the released code's).
+
+    `conf[k, j] = exp(−½ Σ_p (s[k,j,p] − μ_jp)² / (σ²_jp + eps))`, μ_j and σ²_j the mean and the
+    population variance (ddof 0) over the K samples at step j.
+
+    Args:
+      states: `(K, H, P)` float, unit-free induced states.
+      eps: variance floor, in the states' squared unit (the released default; its configs use 1e−8
+        on execution units).
+
+    Returns:
+      `(K, H)` float32 in (0, 1]; all 1 when the samples agree at a step.
+    """
+    mu = jnp.mean(states, axis=0)
+    var = jnp.var(states, axis=0)
+    return jnp.exp(-0.5 * jnp.sum(jnp.square(states - mu) / (var + eps), axis=-1))
+
+
+def median_vote(conf: Array) -> Array:
+    """The released code's draft: most steps at or above the per-step median confidence.
+
+    The median is NumPy's (the mean of the two middle values for even K; the released code calls
+    `np.median`, not torch's lower median). A tie in the count goes to the larger sum of the
+    sample's confidence over its own at-or-above-median steps, an exact tie then to the smallest
+    index.
+
+    Args:
+      conf: `(K, H)` float, per-step confidence.
+
+    Returns:
+      () int32, the draft index.
+    """
+    high = conf >= jnp.median(conf, axis=0)
+    count = jnp.sum(high, axis=1)
+    total = jnp.sum(jnp.where(high, conf, 0.0), axis=1)
+    return jnp.argmax(jnp.where(count == jnp.max(count), total, -jnp.inf)).astype(jnp.int32)
+
+
 def mahalanobis_consensus(states: Array, eps: float = 1e-6) -> ModeConsensus:
     """The authors' released-code consensus (no clustering), as an option.
 
-    Per step, each sample's confidence against the K-sample mean μ_j and per-dim variance σ²_j:
-    `conf[k, j] = exp(−½ Σ_p (s[k,j,p] − μ_jp)² / (σ²_jp + eps))`; the draft is the sample with the
-    most steps strictly above the per-step median confidence (ties: smallest index); the consensus is
-    the draft's confidence per step. Labels are all 0 (one cluster), log-scores 0 for it.
+    `mahalanobis_confidence` per sample and step, the draft by `median_vote`, the consensus the
+    draft's confidence per step. Labels are all 0 (one cluster), log-scores 0 for it.
     """
     k = states.shape[0]
-    mu = jnp.mean(states, axis=0)
-    var = jnp.var(states, axis=0)
-    conf = jnp.exp(-0.5 * jnp.sum(jnp.square(states - mu) / (var + eps), axis=-1))  # (K, H)
-    above = jnp.sum(conf > jnp.median(conf, axis=0), axis=1)
-    draft = jnp.argmax(above).astype(jnp.int32)
+    conf = mahalanobis_confidence(states, eps)
+    draft = median_vote(conf)
     labels = jnp.zeros((k,), jnp.int32)
     scores = jnp.full((k,), -jnp.inf).at[0].set(0.0)
     return ModeConsensus(draft, conf[draft], labels, scores)

@@ -216,17 +216,86 @@ def test_nonfinite_sample_never_becomes_the_draft():
     assert int(got.draft_index) != 0 and np.isfinite(np.asarray(got.consensus)).all()
 
 
-def test_mahalanobis_consensus_matches_numpy():
-    s = random_states(8, 8, 6)
-    mu, var = s.mean(0), s.var(0)
-    conf = np.exp(-0.5 * ((s - mu) ** 2 / (var + 1e-6)).sum(-1))
-    above = (conf > np.median(conf, 0)).sum(1)
-    draft = int(np.argmax(above))
-    got = cluster.mahalanobis_consensus(s)
+# ---- the released code's consensus (Mahalanobis confidence, median vote) -----------------------
+
+def np_median(column):
+    """NumPy's median, written out: the middle value, or the mean of the two middle ones (even K)."""
+    c = sorted(column)
+    k = len(c)
+    return c[k // 2] if k % 2 else (c[k // 2 - 1] + c[k // 2]) / 2
+
+
+def np_median_vote(conf):
+    """Most steps at or above the median; then the larger sum over those steps; then the smaller index."""
+    k, h = conf.shape
+    tau = [np_median(conf[:, j]) for j in range(h)]
+    high = [[conf[i, j] >= tau[j] for j in range(h)] for i in range(k)]
+    count = [sum(row) for row in high]
+    total = [sum(conf[i, j] for j in range(h) if high[i][j]) for i in range(k)]
+    return max(range(k), key=lambda i: (count[i], total[i], -i))
+
+
+def np_mahalanobis_consensus(s, eps=1e-6):
+    k, h, p = s.shape
+    conf = np.zeros((k, h))
+    for j in range(h):
+        mu = s[:, j].mean(0)
+        var = ((s[:, j] - mu) ** 2).mean(0)
+        for i in range(k):
+            conf[i, j] = np.exp(-0.5 * sum((s[i, j, d] - mu[d]) ** 2 / (var[d] + eps) for d in range(p)))
+    draft = np_median_vote(conf)
+    return draft, conf[draft], conf
+
+
+def old_median_vote(conf):
+    """The rule before the released source was read: strictly above the median, ties to index 0."""
+    return int(np.argmax((conf > np.median(conf, 0)).sum(1)))
+
+
+@pytest.mark.parametrize("k,h,seed", [(8, 6, 8), (5, 7, 9), (4, 10, 10), (3, 4, 11), (8, 10, 12)])
+def test_mahalanobis_consensus_matches_numpy(k, h, seed):
+    s = random_states(seed, k, h)
+    draft, r, conf = np_mahalanobis_consensus(s)
+    np.testing.assert_allclose(cluster.mahalanobis_confidence(s), conf, rtol=1e-4, atol=1e-7)
+    got = jax.jit(cluster.mahalanobis_consensus)(s)
     assert int(got.draft_index) == draft
-    np.testing.assert_allclose(got.consensus, conf[draft], rtol=1e-4)
-    one = cluster.mahalanobis_consensus(s[:1])
+    np.testing.assert_allclose(got.consensus, r, rtol=1e-4, atol=1e-7)
+    np.testing.assert_array_equal(got.labels, np.zeros(k))
+
+
+def test_mahalanobis_consensus_of_one_or_identical_samples_is_full():
+    one = cluster.mahalanobis_consensus(random_states(8, 1, 6))
     assert int(one.draft_index) == 0 and np.allclose(one.consensus, 1.0)
+    same = cluster.mahalanobis_consensus(np.repeat(random_states(9, 1, 6), 5, axis=0))
+    assert int(same.draft_index) == 0 and np.allclose(same.consensus, 1.0)
+
+
+# Constructed confidences (K, H), dyadic so every sum is exact, where the released rule and the old
+# one (strict `>`, ties to the smallest index) pick different drafts.
+MEDIAN_SAMPLE_COUNTS = np.array([[0.75, 0.25],   # odd K: sample 1 is the median at both steps;
+                                 [0.5, 0.5],     # `>=` counts it twice, `>` never
+                                 [0.25, 0.75]])
+COUNT_TIE = np.array([[0.5, 0.125, 0.5],         # every sample is at/above the median at 2 steps;
+                      [0.625, 0.5, 0.4375],      # summed over those steps 1.0, 1.125, 1.375: sample 2
+                      [0.0625, 0.5, 0.875]])     # (over all steps sample 1 would win: 1.5625)
+EVEN_K = np.array([[0.5, 0.125, 0.625],          # K = 4: the median is the mean of the middle two
+                   [0.875, 0.75, 0.0625],        # (0.375 at every step); sample 2 is the lower middle
+                   [0.25, 0.25, 0.25],           # value everywhere, so torch's lower median would
+                   [0.125, 0.5, 0.5]])           # count it 3 times and draft it
+
+
+@pytest.mark.parametrize("conf,released,old", [(MEDIAN_SAMPLE_COUNTS, 1, 0), (COUNT_TIE, 2, 1),
+                                               (EVEN_K, 1, 0)])
+def test_median_vote_follows_the_released_rule(conf, released, old):
+    assert np_median_vote(conf) == released and old_median_vote(conf) == old
+    assert int(jax.jit(cluster.median_vote)(conf.astype(np.float32))) == released
+
+
+def test_median_vote_uses_the_mean_of_the_middle_two_for_even_k():
+    lower = np.sort(EVEN_K, 0)[1]  # torch.median's lower middle value: 0.25 at every step
+    assert int(np.argmax((EVEN_K >= lower).sum(1))) == 2
+    np.testing.assert_allclose(np.median(EVEN_K, 0), 0.375)
+    assert int(cluster.median_vote(EVEN_K.astype(np.float32))) == 1
 
 
 def test_bad_input_is_rejected():
