@@ -27,7 +27,7 @@ class A3Config:
     Attributes:
       num_samples: K, candidate chunks (paper: 8).
       num_steps: Euler steps to sample each candidate.
-      verify_steps: Euler steps of each verification query (paper: 5 for π0/π0.5).
+      verify_steps: Euler steps of each verification query (paper: 5 for π0/π0.5; `released()`: 10).
       window: w, the time-alignment window of the distance, in steps (≥ 0).
       temperature: τ of the cluster score `S_c = p_c·exp(−Disp(c)/τ)`; Disp is a per-step mean
         squared distance in action-std units (see `a3_jax.cluster`). The default 2 makes a pair at
@@ -45,10 +45,10 @@ class A3Config:
         metres per action unit); None = 1. Matters for SO(3) composition, which needs radians.
       min_horizon, max_horizon: clamp of the committed horizon; max_horizon None = H.
       consensus: `"mode"` (paper: clustering, medoid, Eq. 5) or `"mahalanobis"` (released code).
-      verification: `"paper"` (2H queries) or `"released"` (position 0 always accepted, 2(H−1)
-        queries, each list stopped at its first failure).
+      verification: `"paper"` (2H queries) or `"released"` (position 0 always accepted and held in
+        every context, 2(H−1) queries, each list stopped at its first failure).
       bonus_action: released code: at the first failed position commit the verifier's re-decoded
-        action (the sequential query's) as one extra step.
+        action as one extra step, from the list that binds (see `bonus_action`).
       shared_verify_noise: one noise for all verification queries (default: fresh per query).
       unroll: unroll both Euler loops into straight-line code (fewer kernel launches on a GPU,
         longer compiles; results are identical).
@@ -110,9 +110,11 @@ class A3Config:
 
     @classmethod
     def released(cls, **overrides) -> "A3Config":
-        """The authors' released code: Mahalanobis consensus, released verification, bonus action."""
+        """The authors' released code: Mahalanobis consensus, released verification, bonus action,
+        and 10 verification steps (its π0.5 LIBERO configs' `spec_diffusion_num_steps`, which sets
+        drafting and verification alike)."""
         return cls(**{"consensus": "mahalanobis", "verification": "released", "bonus_action": True,
-                      **overrides})
+                      "verify_steps": 10, **overrides})
 
     def max_horizon_for(self, horizon: int) -> int:
         """The effective max horizon for a policy of chunk length H; ValueError if a bound exceeds H."""
@@ -166,6 +168,33 @@ class Commitment(NamedTuple):
     horizon: Array
     mask: Array
     info: Any
+
+
+def bonus_action(draft: Array, checked: verify.Verification) -> tuple[Array, Array]:
+    """The released code's bonus action: one more step, the verifier's re-decoding at the failure.
+
+    With `l_inv`, `l_seq` the leading runs of V_inv and V_seq, `l = min(l_inv, l_seq)` is the first
+    failed position. The list that binds (the shorter run; the sequential one on ties) supplies its
+    re-decoded action at l, if it checked and rejected l: always for the sequential list (time
+    order); for the released invariance list only when its first failure in consensus order is l
+    itself (a list stopped earlier never verified l: no bonus). Nothing failed (l = H): no bonus.
+
+    Args:
+      draft: `(H, A)` normalised draft.
+      checked: the draft's `Verification`.
+
+    Returns:
+      `(chunk, kept)`: `(H, A)` the draft with the bonus at l, `(H,)` bool the positions to commit,
+      the verified prefix and then the bonus (nothing after it).
+    """
+    h = draft.shape[0]
+    l_inv, l_seq = select.leading_run(checked.v_inv), select.leading_run(checked.v_seq)
+    l = jnp.minimum(l_inv, l_seq)
+    from_seq = l_seq <= l_inv
+    rejected = jnp.where(from_seq, checked.rejected_seq, checked.rejected_inv)
+    at = (jnp.arange(h) == l) & rejected
+    redecoded = jnp.where(from_seq, checked.redecoded_seq, checked.redecoded_inv)
+    return jnp.where(at[:, None], redecoded, draft), (jnp.arange(h) < l) | at
 
 
 def _check_call(policy: FlowPolicy, config: A3Config, verifier: FlowPolicy | None, obs: Any,
@@ -256,10 +285,8 @@ def commit(params: Any, obs: Any, key: Array, *, policy: FlowPolicy, config: A3C
 
     v_inv, v_seq = checked.v_inv, checked.v_seq
     if config.bonus_action:
-        first_failure = select.leading_run(v_inv & v_seq)
-        bonus = jnp.arange(h) == first_failure  # all False when every position passed
-        draft = jnp.where(bonus[:, None], checked.redecoded_seq, draft)
-        v_inv, v_seq = v_inv | bonus, v_seq | bonus
+        draft, kept = bonus_action(draft, checked)
+        v_inv = v_seq = kept
     nonfinite = ~jnp.all(jnp.isfinite(draft))
     horizon = select.committed_horizon(v_inv, v_seq, config.min_horizon, max_horizon)
     horizon = jnp.where(nonfinite, config.min_horizon, horizon).astype(jnp.int32)

@@ -29,12 +29,20 @@ class Verification(NamedTuple):
     Attributes:
       v_inv: (H,) bool, V_inv per position.
       v_seq: (H,) bool, V_seq per position.
-      redecoded_seq: (H, A) the sequential query's re-decoded action at each position (normalised;
-        the released code's "bonus" action; rows not verified hold the draft).
+      rejected_inv: (H,) bool, the invariance query at this position was checked and failed (paper:
+        `~v_inv`; released: at most one, the list's first failure in consensus order).
+      rejected_seq: (H,) bool, likewise for the sequential list (released: its first failure in time).
+      redecoded_inv: (H, A) the invariance query's re-decoded action at each position (normalised;
+        rows not verified hold the draft).
+      redecoded_seq: (H, A) the same for the sequential queries. Both are candidates for the
+        released code's "bonus" action (`a3_jax.commit.bonus_action`).
     """
 
     v_inv: Array
     v_seq: Array
+    rejected_inv: Array
+    rejected_seq: Array
+    redecoded_inv: Array
     redecoded_seq: Array
 
 
@@ -99,6 +107,13 @@ def stop_at_first_failure(passed: Array, rank: Array) -> Array:
     return jnp.zeros_like(passed).at[order].set(kept)
 
 
+def first_failure(passed: Array, rank: Array) -> Array:
+    """Marks the failed position ranked first (none if every position passed), (H,) bool."""
+    order = jnp.argsort(rank)
+    failed = ~passed[order]
+    return jnp.zeros_like(passed).at[order].set(failed & (jnp.cumsum(failed) == 1))
+
+
 def verify_draft(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, key: Array, *,
                  num_steps: int, delta: Array, continuous_dims: int, mode: str = "paper",
                  shared_noise: bool = False, unroll: bool = False) -> Verification:
@@ -113,8 +128,9 @@ def verify_draft(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, k
       delta: `(A,)` acceptance thresholds, normalised units.
       continuous_dims: dims checked (the gripper dims come last and are skipped).
       mode: `"paper"`: 2H queries, every position verified. `"released"`: as the authors' code,
-        position 0 is always accepted, 2(H − 1) queries verify positions 1 … H−1, and each list stops
-        at its first failure (invariance in consensus order, sequential in time order).
+        position 0 is always accepted and held in every context (invariance:
+        `{0} ∪ C_inv_i`), 2(H − 1) queries verify positions 1 … H−1, and each list stops at its
+        first failure (invariance in consensus order, sequential in time order).
       shared_noise: one noise for all queries instead of fresh noise per query.
       unroll: unroll the Euler loop (see `flow.sample`).
 
@@ -124,10 +140,13 @@ def verify_draft(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, k
     if mode not in VERIFICATIONS:
         raise ValueError(f"verification must be one of {VERIFICATIONS}, got {mode!r}")
     h, a = draft.shape
-    first = 1 if mode == "released" else 0
+    released = mode == "released"
+    first = int(released)
     positions = jnp.arange(first, h)
     q = h - first
     inv, seq = contexts(consensus)
+    if released:
+        inv = inv | (jnp.arange(h) == 0)  # position 0, accepted unverified, is held in every context
     masks = jnp.concatenate([inv[positions], seq[positions]], axis=0)
     if shared_noise:
         noise = jnp.broadcast_to(jax.random.normal(key, (h, a)), (2 * q, h, a))
@@ -138,9 +157,12 @@ def verify_draft(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, k
     head = jnp.ones((first,), bool)
     v_inv = jnp.concatenate([head, ok[:q]])
     v_seq = jnp.concatenate([head, ok[q:]])
+    redecoded_inv = draft.at[positions].set(out[jnp.arange(q), positions])
     redecoded_seq = draft.at[positions].set(out[q + jnp.arange(q), positions])
-    if mode == "released":
-        rank = jnp.where(jnp.arange(h) == 0, -1, consensus_rank(consensus))
-        v_inv = stop_at_first_failure(v_inv, rank)
-        v_seq = stop_at_first_failure(v_seq, jnp.arange(h))
-    return Verification(v_inv, v_seq, redecoded_seq)
+    if not released:
+        return Verification(v_inv, v_seq, ~v_inv, ~v_seq, redecoded_inv, redecoded_seq)
+    rank_inv = jnp.where(jnp.arange(h) == 0, -1, consensus_rank(consensus))
+    rank_seq = jnp.arange(h)
+    return Verification(stop_at_first_failure(v_inv, rank_inv), stop_at_first_failure(v_seq, rank_seq),
+                        first_failure(v_inv, rank_inv), first_failure(v_seq, rank_seq),
+                        redecoded_inv, redecoded_seq)

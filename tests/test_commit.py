@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 import a3_jax
-from a3_jax import A3Config, commit
+from a3_jax import A3Config, commit, select, verify
+from a3_jax.commit import bonus_action
 from toy_policies import (BimodalPolicy, NanPolicy, NormalizedTargetPolicy, ParamTargetPolicy,
                           TargetPolicy, keys)
 
@@ -157,6 +158,96 @@ def test_bonus_action_commits_the_redecoded_action_at_the_first_failure():
     changed = ~np.isclose(np.asarray(bonus.actions)[np.arange(16), at],
                           np.asarray(plain.actions)[np.arange(16), at]).all(-1)
     assert changed[at < 8].all()  # the bonus is the verifier's re-decoding, not the draft
+
+
+def np_bonus_action(draft, v_inv, v_seq, rej_inv, rej_seq, red_inv, red_seq):
+    """The released code's bonus, written out from the lists' prefix lengths and failure positions."""
+    def prefix(v):
+        n = 0
+        while n < len(v) and v[n]:
+            n += 1
+        return n
+
+    l_inv, l_seq = prefix(v_inv), prefix(v_seq)
+    l = min(l_inv, l_seq)
+    fail_inv = int(np.flatnonzero(rej_inv)[0]) if rej_inv.any() else None
+    fail_seq = int(np.flatnonzero(rej_seq)[0]) if rej_seq.any() else None
+    chunk, n = np.array(draft, copy=True), l
+    if l_inv < l_seq and fail_inv == l:
+        chunk[l], n = red_inv[l], l + 1
+    elif l_seq <= l_inv and fail_seq == l:  # on a tie the sequential list's action
+        chunk[l], n = red_seq[l], l + 1
+    return chunk, np.arange(len(draft)) < n
+
+
+def _released_lists(passed_inv, passed_seq, order_inv):
+    """Released-mode verdicts of two lists from raw pass/fail (position 0 first in both orders)."""
+    h = len(passed_inv)
+    rank = np.empty(h, int)
+    rank[list(order_inv)] = np.arange(h)
+    lists = []
+    for passed, r in ((passed_inv, rank), (passed_seq, np.arange(h))):
+        passed, r = jnp.asarray(passed), jnp.asarray(r)
+        lists.append((verify.stop_at_first_failure(passed, r), verify.first_failure(passed, r)))
+    return lists
+
+
+BONUS_CASES = {  # name: (raw V_inv, raw V_seq, invariance order)
+    "invariance binds at its failure": ([1, 1, 0, 1, 1, 1], [1, 1, 1, 1, 0, 1], [0, 1, 3, 2, 4, 5]),
+    "invariance binds, failed elsewhere": ([1, 1, 1, 1, 0, 1], [1, 1, 1, 1, 1, 0], [0, 3, 1, 4, 2, 5]),
+    "tie: both fail at the same position": ([1, 1, 0, 1, 1, 1], [1, 1, 0, 1, 1, 1], [0, 1, 2, 3, 4, 5]),
+    "sequential binds": ([1, 1, 1, 1, 0, 1], [1, 0, 1, 1, 1, 1], [0, 1, 2, 3, 4, 5]),
+    "nothing fails": ([1] * 6, [1] * 6, [0, 2, 4, 1, 3, 5]),
+}
+
+
+@pytest.mark.parametrize("name", list(BONUS_CASES))
+def test_bonus_action_matches_the_released_rule(name):
+    passed_inv, passed_seq, order_inv = BONUS_CASES[name]
+    passed_inv, passed_seq = np.array(passed_inv, bool), np.array(passed_seq, bool)
+    (v_inv, rej_inv), (v_seq, rej_seq) = _released_lists(passed_inv, passed_seq, order_inv)
+    ks = jax.random.split(jax.random.key(12), 3)
+    draft, red_inv, red_seq = (jax.random.normal(k, (6, 3)) for k in ks)
+    checked = verify.Verification(v_inv, v_seq, rej_inv, rej_seq, red_inv, red_seq)
+    chunk, kept = jax.jit(bonus_action)(draft, checked)
+    want_chunk, want_kept = np_bonus_action(*(np.asarray(x) for x in (draft, *checked)))
+    np.testing.assert_array_equal(kept, want_kept)
+    np.testing.assert_array_equal(chunk, want_chunk)
+    l = int(select.leading_run(v_inv & v_seq))
+    source = {"invariance binds at its failure": red_inv, "tie: both fail at the same position": red_seq,
+              "sequential binds": red_seq}.get(name)
+    if source is None:  # no bonus: the draft and its verified prefix, nothing more
+        np.testing.assert_array_equal(chunk, draft)
+        assert int(kept.sum()) == l
+    else:
+        np.testing.assert_array_equal(chunk[l], source[l])
+        assert int(kept.sum()) == l + 1
+
+
+def test_bonus_action_commits_nothing_after_the_bonus():
+    """Invariance order 0, 2, 1, …: 2 passes, 1 fails; the sequential list passes everywhere. The
+    bonus is the invariance query's action at 1 and the decision commits 2 actions, not the draft
+    at 2 as well (the old rule committed 3)."""
+    (v_inv, rej_inv), (v_seq, rej_seq) = _released_lists(np.array([1, 0, 1, 0, 0, 0], bool),
+                                                         np.ones(6, bool), [0, 2, 1, 3, 4, 5])
+    np.testing.assert_array_equal(v_inv, [1, 0, 1, 0, 0, 0])
+    draft, red_inv, red_seq = jnp.zeros((6, 3)), jnp.ones((6, 3)), 2 * jnp.ones((6, 3))
+    chunk, kept = bonus_action(draft, verify.Verification(v_inv, v_seq, rej_inv, rej_seq, red_inv, red_seq))
+    np.testing.assert_array_equal(kept, [1, 1, 0, 0, 0, 0])
+    np.testing.assert_array_equal(chunk, draft.at[1].set(1.0))
+    assert int(select.committed_horizon(kept, kept, 1, 6)) == 2
+
+
+def test_released_config_verifies_with_10_steps_and_commits_at_most_one_bonus():
+    config = A3Config.released()
+    assert (config.consensus, config.verification, config.bonus_action) == ("mahalanobis", "released", True)
+    assert config.verify_steps == 10 and A3Config.released(verify_steps=5).verify_steps == 5
+    assert config.nfe(10) == 8 * 10 + 2 * 9 * 10
+    policy = TargetPolicy(horizon=8, action_dim=4, scatter_from=3)
+    out = jax.jit(jax.vmap(lambda k: commit(None, jnp.zeros(4), k, policy=policy, config=config)))(keys(16))
+    l = np.asarray(jax.vmap(select.leading_run)(out.info.v_inv & out.info.v_seq))
+    horizon = np.asarray(out.horizon)
+    assert ((horizon == l) | (horizon == l + 1)).all() and (horizon >= 3).all()
 
 
 def test_nonfinite_policy_commits_min_horizon_and_is_flagged():

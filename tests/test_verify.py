@@ -91,6 +91,77 @@ def test_released_mode_accepts_position_0_and_stops_each_list_at_its_first_failu
     np.testing.assert_array_equal(out.v_inv, [True, False, False, False, False, False])
 
 
+def np_released_verification(field, draft, r, noise, steps, delta, cont):
+    """The released code's two lists, written out: position 0 accepted and held everywhere; each
+    list walks its order (invariance: consensus order, sequential: time) and stops at a failure."""
+    h = len(r)
+    order_inv = [j for j in sorted(range(h), key=lambda j: (-r[j], j)) if j != 0]
+    order_seq = list(range(1, h))
+    q = h - 1
+    out = {}
+    for name, order, offset in (("inv", order_inv, 0), ("seq", order_seq, q)):
+        redecoded = np.array(draft, copy=True)
+        accepted, failed = {0}, None
+        for n, i in enumerate(order):
+            held = np.zeros(h, bool)
+            held[[0, *order[:n]]] = True
+            x = np.asarray(flow.inpaint(field, noise[offset + i - 1], draft, held, steps))
+            redecoded[i] = x[i]
+            if failed is None and not np.all(np.abs(x[i, :cont] - draft[i, :cont]) < delta[:cont]):
+                failed = i
+            if failed is None:
+                accepted.add(i)
+        out[name] = (np.isin(np.arange(h), sorted(accepted)), np.arange(h) == failed, redecoded)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_released_verification_matches_numpy(seed):
+    """A field toward the draft that couples the positions, so every context matters (with δ = 0.22
+    these seeds stop the lists early, midway and never); position 0 ranks last in consensus, so
+    only the released rule holds it in the first invariance contexts."""
+    keys = jax.random.split(jax.random.key(seed), 3)
+    draft = np.asarray(jax.random.normal(keys[0], (H, A)))
+    r = np.array(jax.random.uniform(keys[1], (H,), minval=0.2))
+    r[0] = 0.1
+    field = lambda x, t: (x - draft) / t + jnp.tanh(x.mean(0, keepdims=True) - x)
+    delta = np.full(A, 0.22, np.float32)
+    got = verify.verify_draft(field, jnp.asarray(draft), r, keys[2], num_steps=4, delta=jnp.asarray(delta),
+                              continuous_dims=A - 1, mode="released")
+    noise = jax.random.normal(keys[2], (2 * (H - 1), H, A))
+    want = np_released_verification(field, draft, r, noise, 4, delta, A - 1)
+    for name in ("inv", "seq"):
+        v, rejected, redecoded = want[name]
+        np.testing.assert_array_equal(getattr(got, f"v_{name}"), v)
+        np.testing.assert_array_equal(getattr(got, f"rejected_{name}"), rejected)
+        np.testing.assert_allclose(getattr(got, f"redecoded_{name}"), redecoded, rtol=1e-5, atol=1e-5)
+    # Without position 0 held, the first invariance query (the top-ranked position) re-decodes otherwise.
+    top = int(np.argmax(r))
+    free = flow.inpaint(field, noise[top - 1], draft, np.zeros(H, bool), 4)
+    assert not np.allclose(free[top], np.asarray(got.redecoded_inv)[top], atol=1e-3)
+
+
+def test_first_failure_marks_the_earliest_failure_in_rank_order():
+    for seed in range(10):
+        passed = np.asarray(jax.random.bernoulli(jax.random.key(seed), 0.6, (H,)))
+        rank = np.asarray(jax.random.permutation(jax.random.key(seed + 100), H))
+        failed = [j for j in np.argsort(rank) if not passed[j]]
+        want = np.arange(H) == (failed[0] if failed else -1)
+        np.testing.assert_array_equal(verify.first_failure(passed, rank), want)
+
+
+def test_paper_mode_rejects_every_failure_and_redecodes_both_lists():
+    target = jax.random.normal(jax.random.key(6), (H, A))
+    draft = target.at[1, 0].add(3.0).at[4, 0].add(3.0)
+    field = lambda x, t: (x - target) / t
+    out = verify.verify_draft(field, draft, jnp.linspace(1, 0, H), jax.random.key(7), num_steps=5,
+                              delta=jnp.ones(A), continuous_dims=A - 1)
+    want = np.isin(np.arange(H), [1, 4])
+    np.testing.assert_array_equal(out.rejected_inv, want)
+    np.testing.assert_array_equal(out.rejected_seq, want)
+    np.testing.assert_allclose(out.redecoded_inv, target, atol=1e-5)
+
+
 def test_stop_at_first_failure_matches_numpy():
     for seed in range(10):
         passed = np.asarray(jax.random.bernoulli(jax.random.key(seed), 0.7, (H,)))
