@@ -2,19 +2,19 @@
 
 `a3_jax.commit(params, obs, key, policy=..., config=A3Config())` samples K chunks, picks the medoid
 of the dominant mode as the draft and commits its longest prefix that survives two batched
-inpainting checks. See DESIGN.md §4 for the stages and README.md for a tour.
+inpainting checks. Programs that batch MJX on a CPU call `set_cpu_flags()` first (see
+`a3_jax.xla_flags`); importing `a3_jax` leaves `XLA_FLAGS` alone. See DESIGN.md §4 for the stages
+and README.md for a tour.
 """
 
-from a3_jax import _xla_flags
-
-_xla_flags.set_cpu_flags()  # before JAX creates its CPU client; see _xla_flags for why.
-
-from a3_jax.commit import A3Config, CommitInfo, Commitment, commit  # noqa: E402
-from a3_jax.policy import FlaxPolicy, FlowPolicy, Normalization, PolicyParams, normalization  # noqa: E402
+from a3_jax.commit import A3Config, CommitInfo, Commitment, commit
+from a3_jax.policy import FlaxPolicy, FlowPolicy, Normalization, PolicyParams, normalization
+from a3_jax.xla_flags import set_cpu_flags
 
 __version__ = "0.1.0"
 
 __all__ = [
     "A3Config", "CommitInfo", "Commitment", "commit",
     "FlaxPolicy", "FlowPolicy", "Normalization", "PolicyParams", "normalization",
+    "set_cpu_flags",
 ]

@@ -3,6 +3,8 @@
 import argparse
 import sys
 
+from a3_jax.xla_flags import set_cpu_flags
+
 
 def _collect(args: argparse.Namespace) -> int:
     from a3_jax import data, envs  # noqa: PLC0415  (keep `a3 --help` fast)
@@ -160,6 +162,7 @@ def _add_collect(sub: argparse._SubParsersAction) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    set_cpu_flags()  # before any subcommand creates a JAX backend
     parser = argparse.ArgumentParser(prog="a3", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_commands(sub)

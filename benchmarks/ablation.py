@@ -15,7 +15,7 @@ import json
 import time
 from pathlib import Path
 
-import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+import a3_jax
 
 from a3_jax.eval.results import mcnemar_p
 from a3_jax.eval.run import evaluate_task, results_present
@@ -48,6 +48,7 @@ def markdown(per_task: dict[str, list[dict]], specs: list[str], info: dict) -> s
 
 
 def main() -> None:
+    a3_jax.set_cpu_flags()  # before JAX creates its CPU backend
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", default="push,stack")
     parser.add_argument("--specs", default=SPECS, help=f"comma-separated strategy names (default {SPECS})")

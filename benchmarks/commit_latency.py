@@ -15,7 +15,7 @@ import platform
 import time
 from pathlib import Path
 
-import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+import a3_jax
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -75,6 +75,7 @@ def measure(preset: str, horizon: int, k: int, num_steps: int, verify_steps: int
 
 
 def main() -> None:
+    a3_jax.set_cpu_flags()  # before JAX creates its CPU backend
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="benchmarks/results/commit_latency.json")
     parser.add_argument("--preset", default=None, help="model preset (default: large on GPU, small on CPU)")

@@ -19,13 +19,14 @@ import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 
-import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+import a3_jax
 
 from a3_jax import envs
 from a3_jax.envs import throughput
 
 
 def main() -> None:
+    a3_jax.set_cpu_flags()  # before JAX creates its CPU backend
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="benchmarks/results/env_throughput.json")
     parser.add_argument("--tasks", nargs="+", default=list(envs.nominal_names()), choices=envs.names(), metavar="TASK",

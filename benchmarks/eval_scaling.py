@@ -17,7 +17,7 @@ import json
 import time
 from pathlib import Path
 
-import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+import a3_jax
 import jax
 import numpy as np
 
@@ -41,6 +41,7 @@ def timed(setup, strategy, num_envs, mesh):
 
 
 def main() -> None:
+    a3_jax.set_cpu_flags()  # before JAX creates its CPU backend
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", default="pick_place")
     parser.add_argument("--total", type=int, default=32768, help="fixed total batch")

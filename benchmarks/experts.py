@@ -10,7 +10,7 @@ import json
 import os
 import time
 
-import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+import a3_jax
 import jax
 
 from a3_jax import envs
@@ -18,6 +18,7 @@ from a3_jax.envs import experts, rollout, throughput
 
 
 def main() -> None:
+    a3_jax.set_cpu_flags()  # before JAX creates its CPU backend
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", default="benchmarks/results/experts.json")
     parser.add_argument("--episodes", type=int, default=4096, help="episodes per task (default 4096)")

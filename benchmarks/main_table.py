@@ -19,7 +19,7 @@ import json
 import time
 from pathlib import Path
 
-import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+import a3_jax
 import jax
 
 from a3_jax import envs
@@ -62,6 +62,7 @@ def markdown(per_task: dict[str, list[dict]], info: dict) -> str:
 
 
 def main() -> None:
+    a3_jax.set_cpu_flags()  # before JAX creates its CPU backend
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--tasks", default=None, help="comma-separated (default: every registered task)")

@@ -18,7 +18,7 @@ import argparse
 import json
 import os
 
-import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+import a3_jax
 import jax
 import numpy as np
 
@@ -60,6 +60,7 @@ def structure(task: str, spec: str, episodes: int, steps: int, every: int, seed:
 
 
 def main() -> None:
+    a3_jax.set_cpu_flags()  # before JAX creates its CPU backend
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", nargs="+", default=["push", "pick_place", "stack", "peg_insert"])
     parser.add_argument("--specs", default="a3", help="comma-separated A³ strategy specs")

@@ -14,7 +14,7 @@ import argparse
 import json
 from pathlib import Path
 
-import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+import a3_jax
 
 from a3_jax import envs, models
 from a3_jax.eval import results
@@ -24,6 +24,7 @@ from a3_jax.eval.tasks import base_task
 
 
 def main() -> None:
+    a3_jax.set_cpu_flags()  # before JAX creates its CPU backend
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=64)
     parser.add_argument("--tasks", default=None, help="comma-separated (default: every registered task)")

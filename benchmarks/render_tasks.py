@@ -10,7 +10,7 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "osmesa")
 
-import a3_jax  # noqa: E402,F401  (sets the XLA:CPU flags before JAX starts)
+import a3_jax  # noqa: E402
 import jax  # noqa: E402
 import matplotlib  # noqa: E402
 import numpy as np  # noqa: E402
@@ -48,6 +48,7 @@ def figure(name: str, seed: int, out: str) -> str:
 
 
 def main() -> None:
+    a3_jax.set_cpu_flags()  # before JAX creates its CPU backend
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", default="docs/tasks")
     parser.add_argument("--tasks", nargs="+", default=list(envs.names()), choices=envs.names(), metavar="TASK")

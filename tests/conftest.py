@@ -4,9 +4,9 @@ import os
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
-from a3_jax import _xla_flags  # noqa: E402
+import a3_jax  # noqa: E402
 
-_xla_flags.set_cpu_flags()
+a3_jax.set_cpu_flags()
 
 # --- MJX environments (tests/test_envs.py, test_experts.py, test_data.py, test_perturb.py) ---------
 # MJX programs take tens of seconds to compile on CPU. JAX's persistent compilation cache (here in a

@@ -51,7 +51,7 @@ def test_sharded_equals_unsharded_on_four_devices():
                XLA_FLAGS="--xla_force_host_platform_device_count=4",
                PYTHONPATH=os.pathsep.join([os.path.dirname(__file__),
                                            os.path.dirname(os.path.dirname(os.path.abspath(__file__)))]))
-    out = subprocess.run([sys.executable, "-c", "import a3_jax\n" + SCRIPT], env=env,
+    out = subprocess.run([sys.executable, "-c", "import a3_jax\na3_jax.set_cpu_flags()\n" + SCRIPT], env=env,
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "OK" in out.stdout

@@ -1,0 +1,62 @@
+"""XLA flags that keep batched MJX usable on the CPU backend of jaxlib 0.10: `set_cpu_flags()`.
+
+With jax 0.10 on CPU, batched MJX was seen to hang inside `block_until_ready` at batch >= 512 and to
+slow sharply with joint-chain depth; turning off XLA:CPU's fusion emitters and its
+concurrency-optimised scheduler cured both. XLA reads them from the environment when JAX creates
+its CPU client, so `set_cpu_flags()` must run before anything touches a device; importing `a3_jax`
+does not set them (the `a3` command, the benchmarks and the tests call it first thing). A flag the
+user already set (to any value) is left as it is.
+
+Only jaxlib 0.10 gets them: jaxlib 0.11 (the GPU image, measured on an H100 on 2026-12-13) no longer
+knows `--xla_cpu_use_fusion_emitters` and aborts at start-up on an unknown flag ("Unknown flag in
+XLA_FLAGS"), so setting it there would break every program.
+"""
+
+import importlib.metadata
+import os
+
+from jax._src import xla_bridge  # private, but the one place JAX says whether its backends exist
+
+CPU_FLAGS = (
+    "--xla_cpu_use_fusion_emitters=false",
+    "--xla_cpu_enable_concurrency_optimized_scheduler=false",
+)
+
+
+def with_cpu_flags(xla_flags: str) -> str:
+    """Returns `xla_flags` with every flag of `CPU_FLAGS` the string does not already name appended."""
+    present = {token.split("=", 1)[0] for token in xla_flags.split()}
+    missing = [flag for flag in CPU_FLAGS if flag.split("=", 1)[0] not in present]
+    return " ".join([xla_flags.strip(), *missing]).strip()
+
+
+def needs_cpu_flags(jaxlib_version: str | None = None) -> bool:
+    """Whether this jaxlib (default: the installed one) is the 0.10 series that needs and knows them."""
+    if jaxlib_version is None:
+        try:
+            jaxlib_version = importlib.metadata.version("jaxlib")
+        except importlib.metadata.PackageNotFoundError:
+            return False
+    return jaxlib_version.split(".")[:2] == ["0", "10"]
+
+
+def set_cpu_flags() -> None:
+    """Adds `CPU_FLAGS` to `os.environ['XLA_FLAGS']` on jaxlib 0.10, keeping flags already there.
+
+    Idempotent, and a no-op on other jaxlib versions. Call it before JAX creates a backend (before
+    the first array or `jax.devices()`); importing `a3_jax` and `jax` is fine.
+
+    Raises:
+      RuntimeError: flags are missing and JAX's backends already exist, so XLA would ignore them.
+    """
+    if not needs_cpu_flags():
+        return
+    current = os.environ.get("XLA_FLAGS", "")
+    flags = with_cpu_flags(current)
+    if flags == current.strip():
+        return
+    if xla_bridge.backends_are_initialized():
+        raise RuntimeError("a3_jax.set_cpu_flags() must run before JAX creates its backends (before the "
+                           "first array or jax.devices()); call it first thing, or set XLA_FLAGS="
+                           f"{' '.join(CPU_FLAGS)!r} in the environment")
+    os.environ["XLA_FLAGS"] = flags
