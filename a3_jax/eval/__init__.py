@@ -1,0 +1,15 @@
+"""Evaluating commitment strategies: rollouts of many environments, results files, plots.
+
+  rollout    the jitted harness: N environments in one `lax.scan`, per-environment action queues
+  queue      per-environment action queues
+  sharding   the harness with environments split over every device and host
+  host       the same strategies on environments stepped from the host (gymnasium, simulators, robots)
+  evaluate   every strategy on the same episodes: summaries, traces, timings
+  latency    per-decision latency of a strategy
+  results    summaries, the printed table, versioned JSON and CSV files
+  plots      the figures of a results file
+  tasks      a task name to its environment, bundled policy and observer
+  run        `a3 eval` as a library call
+
+Nothing is imported here, so `import a3_jax.eval.host` needs neither MuJoCo nor matplotlib.
+"""
