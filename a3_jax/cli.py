@@ -144,13 +144,22 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_collect(sub: argparse._SubParsersAction) -> None:
-    from a3_jax.envs import names  # noqa: PLC0415
+def _task_names() -> tuple[str, ...] | None:
+    """The suite's task names; None without MuJoCo (`a3 collect` then fails in envs, naming the extra)."""
+    try:
+        from a3_jax.envs import names  # noqa: PLC0415
+    except ImportError:
+        return None
+    return names()
 
+
+def _add_collect(sub: argparse._SubParsersAction) -> None:
+    tasks = _task_names()
     p = sub.add_parser("collect", help="collect scripted-expert demonstrations into a dataset directory",
                        description="Runs a task's scripted expert batched and writes DIR/episodes.npz and "
                                    "DIR/meta.json (format: docs/data.md). Reproducible from --seed.")
-    p.add_argument("--task", required=True, choices=names(), metavar="NAME", help=f"one of: {', '.join(names())}")
+    p.add_argument("--task", required=True, choices=tasks, metavar="NAME",
+                   help=f"one of: {', '.join(tasks)}" if tasks else "task name (needs MuJoCo)")
     p.add_argument("--episodes", type=int, required=True, help="number of episodes")
     p.add_argument("--out", required=True, metavar="DIR", help="dataset directory to create")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")

@@ -11,7 +11,6 @@ from tqdm.auto import tqdm
 
 import a3_jax
 from a3_jax.data.dataset import FORMAT, Dataset, compute_stats, save
-from a3_jax.envs import rollout as rollouts
 
 
 def episode_keys(key: jax.Array, first: int, count: int) -> jax.Array:
@@ -51,6 +50,8 @@ def collect(
     Returns:
       The `Dataset` (all episodes, successful or not; stats over the successful ones).
     """
+    from a3_jax.envs import rollout as rollouts  # MuJoCo is an extra; the format needs none
+
     if num_episodes < 1 or chunk_size < 1:
         raise ValueError(f"num_episodes and chunk_size must be >= 1, got {num_episodes}, {chunk_size}")
     if out is not None and os.path.exists(out) and not overwrite:

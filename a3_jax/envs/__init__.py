@@ -6,9 +6,18 @@
 
 `names()` lists the registered tasks. The interface, action layout and conventions are documented in
 `a3_jax.envs.base`; each task's observation, success test and dynamic variant in its module.
+MuJoCo and MJX are an extra (`pip install 'a3_jax[mjx]'`); without them importing this package
+raises an ImportError that says so.
 """
 
 import dataclasses
+
+try:
+    import mujoco  # noqa: F401
+    from mujoco import mjx  # noqa: F401
+except ImportError as error:
+    raise ImportError(f"a3_jax.envs needs MuJoCo and MJX, an optional extra: pip install 'a3_jax[mjx]' "
+                      f"({error})") from error
 
 from a3_jax.envs.base import ManipulationEnv, State
 from a3_jax.envs.peg_insert import PegInsert
