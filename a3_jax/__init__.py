@@ -4,8 +4,8 @@
 of the dominant mode as the draft and commits its longest prefix that survives two batched
 inpainting checks. `Fixed` and `A3` are the commitment strategies; `evaluate` (loaded on first use)
 runs them on an environment. Programs that batch MJX on a CPU call `set_cpu_flags()` first (see
-`a3_jax.xla_flags`); importing `a3_jax` leaves `XLA_FLAGS` alone. See DESIGN.md §4 for the stages
-and README.md for a tour.
+`a3_jax.xla_flags`); importing `a3_jax` leaves `XLA_FLAGS` alone. See DESIGN.md §4 for the stages,
+README.md for a tour and docs/architecture.md for the layout.
 """
 
 from a3_jax.commit import A3Config, CommitInfo, Commitment, commit

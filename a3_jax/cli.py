@@ -93,7 +93,7 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from a3_jax import demo
+    from a3_jax.eval import demo
 
     if args.analytic:
         print(demo.analytic(seed=args.seed))

@@ -10,6 +10,7 @@
   plots      the figures of a results file
   tasks      a task name to its environment, bundled policy and observer
   run        `a3 eval` as a library call
+  demo       `a3 demo`: A³ against the fixed grid, and the analytic check
 
 Nothing is imported here, so `import a3_jax.eval.host` needs neither MuJoCo nor matplotlib.
 """
