@@ -14,7 +14,7 @@ import argparse
 import json
 import os
 
-import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+import a3_jax
 import jax
 import numpy as np
 
@@ -34,6 +34,7 @@ def expert_observations(task: str, count: int, episodes: int, seed: int):
 
 
 def main() -> None:
+    a3_jax.set_cpu_flags()  # before JAX creates its CPU backend
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", nargs="+", default=["push", "stack", "pick_place"])
     parser.add_argument("--observations", type=int, default=64)

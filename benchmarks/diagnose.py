@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
+import a3_jax
 import jax
 import matplotlib
 
@@ -108,6 +108,7 @@ def line(row: dict) -> str:
 
 
 def main() -> None:
+    a3_jax.set_cpu_flags()  # before JAX creates its CPU backend
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", nargs="+", default=["push", "stack"])
     parser.add_argument("--specs", default="a3", help="comma-separated A³ strategy specs (a3, a3:FIELD=VALUE…)")
