@@ -20,7 +20,6 @@ from a3_jax import envs, models
 from a3_jax.eval import results
 from a3_jax.eval.evaluate import best_fixed, meta
 from a3_jax.eval.run import evaluate_task, results_name
-from a3_jax.eval.tasks import base_task
 
 
 def main() -> None:
@@ -35,10 +34,11 @@ def main() -> None:
     out = Path(args.out)
     report = {"meta": meta(episodes=args.episodes, seed=args.seed), "policies": {}}
     for task in tasks:
-        owners = [name for name in models.available() if base_task(task) in models.info(name)["tasks"]]
+        nominal = envs.make(task).nominal_name
+        owners = [name for name in models.available() if nominal in models.info(name)["tasks"]]
         for policy in owners:
             reused = Path(args.reuse or "-") / f"{results_name(task, ['a3', 'fixed-grid'], None)}.json"
-            if args.reuse and policy == base_task(task) and reused.exists():
+            if args.reuse and policy == nominal and reused.exists():
                 path = reused
             else:
                 path = evaluate_task(task, ["fixed-grid"], episodes=args.episodes, seed=args.seed,

@@ -19,13 +19,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from a3_jax import envs  # noqa: E402
-from a3_jax.envs import base, experts, render  # noqa: E402
+from a3_jax.envs import experts, qpos, render  # noqa: E402
 
 
 def figure(name: str, seed: int, out: str) -> str:
     env = envs.make(name)
     states = render.episode(env, experts.make(env), jax.random.PRNGKey(seed))
-    path = np.stack([np.asarray(base.hand_pos(s.data)) for s in states])
+    path = np.stack([np.asarray(qpos.hand_pos(s.data)) for s in states])
     phases = np.array([int(s.info["phase"]) for s in states])
     last = len(states) - 1
     picks = [0] + [int(round(f * last)) for f in (0.3, 0.55, 0.8, 1.0)]

@@ -17,12 +17,12 @@ import numpy as np
 import pytest
 
 from a3_jax import envs
-from a3_jax.envs import base, rollout
+from a3_jax.envs import qpos, rollout, scene
 from a3_jax.envs.reach import Reach
 
 ALL = envs.names()
 NOMINAL = envs.nominal_names()
-DYNAMIC = tuple(n for n in ALL if n.endswith("_dynamic"))
+DYNAMIC = tuple(n for n in ALL if envs.make(n).dynamic)
 FAST_DYNAMIC = ("pick_place_dynamic",)
 # every env, the batched runs of most dynamic variants marked slow
 RUN = [n if n in NOMINAL + FAST_DYNAMIC else pytest.param(n, marks=pytest.mark.slow) for n in ALL]
@@ -65,7 +65,7 @@ def test_override_applies_and_is_validated():
 @pytest.mark.parametrize("name", ALL)
 def test_attributes(name):
     env = envs.make(name)
-    yaw = name.split("_dynamic")[0] in ("pick_place", "stack", "peg_insert")
+    yaw = env.nominal_name in ("pick_place", "stack", "peg_insert")
     assert env.name == name
     assert env.action_dim == (5 if yaw else 4)
     assert len(env.action_scale) == env.action_dim and env.action_scale[-1] == 1.0
@@ -73,6 +73,7 @@ def test_attributes(name):
     assert env.gripper_dims == 1
     assert env.control_dt == pytest.approx(env.substeps * env.timestep)
     assert env.dynamic == name.endswith("_dynamic")
+    assert env.name == env.nominal_name + ("_dynamic" if env.dynamic else "")
     assert env.unwrapped is env
     assert hash(env) == hash(envs.make(name))
     assert env.mj_model.nu == 2 and env.mj_model.opt.timestep == env.timestep
@@ -216,11 +217,11 @@ def test_delta_action_moves_end_effector_linearly(reach):
     env, reset, step = reach
     state = reset(jax.random.PRNGKey(5))
     action = jnp.array([0.5, -0.25, 0.75, -1.0])
-    ee0 = np.asarray(base.hand_pos(state.data))
+    ee0 = np.asarray(qpos.hand_pos(state.data))
     path = [ee0]
     for _ in range(3):
         state = step(state, action)
-        path.append(np.asarray(base.hand_pos(state.data)))
+        path.append(np.asarray(qpos.hand_pos(state.data)))
     np.testing.assert_allclose(np.diff(path, axis=0), np.tile(np.asarray(action[:3]) * env.xyz_scale, (3, 1)), atol=1e-6)
     # A3's integrator: cumsum(action * action_scale) over continuous dims is the induced path
     np.testing.assert_allclose(path[-1] - ee0, 3 * np.asarray(action[:3]) * env.xyz_scale, atol=1e-6)
@@ -229,12 +230,12 @@ def test_delta_action_moves_end_effector_linearly(reach):
 def test_actions_are_clipped_and_workspace_clamped(reach):
     env, reset, step = reach
     state = reset(jax.random.PRNGKey(6))
-    ee0 = np.asarray(base.hand_pos(state.data))
+    ee0 = np.asarray(qpos.hand_pos(state.data))
     state = step(state, jnp.array([7.0, 0.0, 0.0, 0.0]))
-    np.testing.assert_allclose(np.asarray(base.hand_pos(state.data)) - ee0, [env.xyz_scale, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(qpos.hand_pos(state.data)) - ee0, [env.xyz_scale, 0, 0], atol=1e-6)
     for _ in range(25):
         state = step(state, jnp.array([0.0, 0.0, -1.0, 0.0]))
-    assert float(base.hand_pos(state.data)[2]) == pytest.approx(base.WORKSPACE_LOW[2])
+    assert float(qpos.hand_pos(state.data)[2]) == pytest.approx(scene.WORKSPACE_LOW[2])
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
@@ -243,7 +244,7 @@ def test_nonfinite_action_is_flagged_and_held(reach, bad):
     state = step(reset(jax.random.PRNGKey(7)), jnp.array([0.3, 0.1, 0.0, 1.0]))  # fingers closing
     held = step(state, jnp.array([0.2, bad, 0.1, -1.0]))
     assert bool(held.info["nonfinite_action"])
-    np.testing.assert_array_equal(base.hand_pos(held.data), base.hand_pos(state.data))
+    np.testing.assert_array_equal(qpos.hand_pos(held.data), qpos.hand_pos(state.data))
     np.testing.assert_array_equal(held.data.ctrl, state.data.ctrl)  # previous gripper command kept
     for leaf in jax.tree_util.tree_leaves(held):
         if jnp.issubdtype(leaf.dtype, jnp.floating):
@@ -323,7 +324,7 @@ class _Exploding(Reach):
 
 
 def test_diverged_physics_ends_the_episode_without_nans():
-    env = _Exploding(name="reach")
+    env = _Exploding()
     reset, step = jax.jit(env.reset), jax.jit(env.step)
     state = step(reset(jax.random.PRNGKey(3)), jnp.array([0.5, 0.0, 0.0, 0.0]))
     assert not bool(state.info["diverged"]) and not bool(state.done)

@@ -1,17 +1,20 @@
 """Tests of the scripted experts: success rates, action validity, multimodality, noise."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from a3_jax import envs
-from a3_jax.envs import base, experts, perturb
+from a3_jax.envs import base, controllers, experts, perturb, qpos
+from a3_jax.envs.reach import Reach
 
 NOMINAL = envs.nominal_names()
 # the batched runs of most dynamic variants are slow (see test_envs.py); pick_place_dynamic is fast
 DYNAMIC = [n if n == "pick_place_dynamic" else pytest.param(n, marks=pytest.mark.slow)
-           for n in envs.names() if n.endswith("_dynamic")]
+           for n in envs.names() if envs.make(n).dynamic]
 RUN = list(NOMINAL) + DYNAMIC
 
 
@@ -50,7 +53,7 @@ def test_expert_actions_are_valid(name, expert_rollout):
 def test_episode_modes_cover_every_choice():
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(0), i))(jnp.arange(512))
     dummy = jax.vmap(lambda k: base.State(None, None, None, None, None, {"episode_key": k}, {}))(keys)
-    modes = jax.jit(jax.vmap(experts.episode_mode))(dummy)
+    modes = jax.jit(jax.vmap(controllers.episode_mode))(dummy)
     for field in ("arc", "grasp_turn", "side"):
         values, counts = np.unique(np.asarray(getattr(modes, field)), return_counts=True)
         assert list(values) == [-1.0, 0.0, 1.0] and counts.min() > 100, field
@@ -58,7 +61,7 @@ def test_episode_modes_cover_every_choice():
     speed = np.asarray(modes.speed)
     assert 0.55 <= speed.min() and speed.max() <= 1.0 and speed.std() > 0.1
     # the mode is a function of the episode key only
-    again = jax.jit(jax.vmap(experts.episode_mode))(dummy)
+    again = jax.jit(jax.vmap(controllers.episode_mode))(dummy)
     np.testing.assert_array_equal(np.asarray(again.speed), speed)
 
 
@@ -92,10 +95,10 @@ def test_modes_change_the_path_not_the_outcome(reach):
         path = []
         for t in range(env.episode_length):
             state = step(state, expert(state, jax.random.PRNGKey(t)))
-            path.append(np.asarray(base.hand_pos(state.data)))
+            path.append(np.asarray(qpos.hand_pos(state.data)))
         assert bool(state.success)
         paths.append(np.array(path[:8]))
-        modes.append(float(experts.episode_mode(state).arc))
+        modes.append(float(controllers.episode_mode(state).arc))
     assert len(set(modes)) == 3
     spread = np.ptp(np.stack(paths)[:, 4], axis=0)  # where the paths are after 5 steps
     assert spread.max() > 0.02
@@ -124,9 +127,11 @@ def test_expert_noise(reach):
         experts.make(env, noise=-1.0)
 
 
-def test_unknown_task_has_no_expert():
-    import dataclasses
+def test_task_without_expert_is_rejected():
+    @dataclasses.dataclass(frozen=True)
+    class Juggle(Reach):
+        TASK = "juggle"
+        expert_action = base.ManipulationEnv.expert_action
 
-    env = dataclasses.replace(envs.make("reach"), name="juggle")
-    with pytest.raises(ValueError, match="no expert for env 'juggle'.*pick_place"):
-        experts.make(env)
+    with pytest.raises(ValueError, match="no expert for env 'juggle': Juggle defines no expert_action"):
+        experts.make(Juggle())

@@ -5,7 +5,8 @@
     state = jax.jit(env.step)(state, action)       # action: (env.action_dim,)
 
 `names()` lists the registered tasks. The interface, action layout and conventions are documented in
-`a3_jax.envs.base`; each task's observation, success test and dynamic variant in its module.
+`a3_jax.envs.base`; each task's scene setup, observation, success test, dynamic variant and scripted
+expert in its module.
 """
 
 import dataclasses
@@ -18,9 +19,7 @@ from a3_jax.envs.reach import Reach
 from a3_jax.envs.stack import Stack
 
 _NOMINAL = (Reach(), Push(), PickPlace(), Stack(), PegInsert())
-_DYNAMIC = tuple(
-    dataclasses.replace(env, name=env.name + "_dynamic", dynamic=True) for env in _NOMINAL if env.name != "reach"
-)
+_DYNAMIC = tuple(dataclasses.replace(env, dynamic=True) for env in _NOMINAL if env.HAS_DYNAMIC)
 _REGISTRY: dict[str, ManipulationEnv] = {env.name: env for env in _NOMINAL + _DYNAMIC}
 
 
@@ -35,7 +34,7 @@ def make(name: str, /, **overrides) -> ManipulationEnv:
     Args:
       name: one of `names()`.
       **overrides: configuration fields of the task's dataclass (e.g. `episode_length=200`,
-        `substeps=5`); `name` and `dynamic` are fixed by the registry.
+        `substeps=5`); `dynamic` is fixed by the registry.
 
     Raises:
       ValueError: unknown name or override, listing the valid ones.

@@ -37,34 +37,15 @@ The end-effector point is the grasp point, midway between the finger pads.
 """
 
 import dataclasses
-import functools
-import os
 from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
 import mujoco
-import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from a3_jax.envs.geometry import yaw_quat
-
-# Hand joints come first in every task's qpos/qvel: x, y, z slides, yaw hinge, left, right finger.
-HAND_QPOS = slice(0, 4)
-FINGER_QPOS = slice(4, 6)
-HAND_JOINTS = ("hand_x", "hand_y", "hand_z", "hand_yaw", "left_finger", "right_finger")
-
-FINGER_OPEN = 0.045  # m, servo target of each finger when open (opening 9 cm)
-FINGER_CLOSED = 0.0  # m, servo target when closed (pads meet)
-PAD_HALF_HEIGHT = 0.015  # m, half height of a finger pad (see _gripper.xml)
-PAD_HALF_THICKNESS = 0.005  # m
-PAD_HALF_LENGTH = 0.012  # m, along the hand's x axis
-
-# Workspace of the end-effector point (m); the lower z keeps the pads 1 mm above the table.
-WORKSPACE_LOW = (-0.3, -0.3, PAD_HALF_HEIGHT + 0.001)
-WORKSPACE_HIGH = (0.3, 0.3, 0.3)
-YAW_LIMIT = float(np.pi)  # rad, |commanded yaw| is clamped to this
+from a3_jax.envs import scene
 
 _DISTURBED_FIELDS = ("qpos", "qvel", "mocap_pos", "mocap_quat")  # what `_disturb` may change
 
@@ -106,52 +87,16 @@ class State:
     metrics: dict[str, Any]
 
 
-_XML_DIR = os.path.dirname(os.path.abspath(__file__))
-
-
-@functools.lru_cache(maxsize=None)
-def load_mj_model(xml_file: str, timestep: float, iterations: int, ls_iterations: int) -> mujoco.MjModel:
-    """Loads a task's MJCF (shipped beside this module) with solver options applied.
-
-    Args:
-      xml_file: file name inside `a3_jax/envs/`.
-      timestep: physics timestep (s).
-      iterations: constraint-solver iterations.
-      ls_iterations: line-search iterations.
-
-    Returns:
-      The compiled `mujoco.MjModel`; its first joints are `HAND_JOINTS`, in that order.
-    """
-    model = mujoco.MjModel.from_xml_path(os.path.join(_XML_DIR, xml_file))
-    model.opt.timestep = timestep
-    model.opt.iterations = iterations
-    model.opt.ls_iterations = ls_iterations
-    names = tuple(model.joint(i).name for i in range(len(HAND_JOINTS)))
-    if names != HAND_JOINTS:
-        raise ValueError(f"{xml_file}: first joints must be {HAND_JOINTS}, got {names}")
-    return model
-
-
-@functools.lru_cache(maxsize=None)
-def _mjx_model_and_data(xml_file: str, timestep: float, iterations: int, ls_iterations: int):
-    mj_model = load_mj_model(xml_file, timestep, iterations, ls_iterations)
-    # Concrete arrays even when first called under a trace, and free of any mesh context: arrays made
-    # inside a `shard_map` would carry its mesh and break later traces over another mesh.
-    with jax.sharding.use_abstract_mesh(jax.sharding.AbstractMesh((), ())), jax.ensure_compile_time_eval():
-        model = mjx.put_model(mj_model)
-        return model, mjx.make_data(model)
-
-
 @dataclasses.dataclass(frozen=True)
 class ManipulationEnv:
     """Base of every task: a free-floating parallel gripper above a table, simulated by MJX.
 
-    Subclasses set the class constants and implement `_init`, `_obs`, `_success`, `_phase`,
-    `_metrics` and, for the dynamic variant, `_disturb`. Fields are the overridable configuration
-    (`a3_jax.envs.make(name, **overrides)`), except `name` and `dynamic`, which the registry fixes.
+    A task is one subclass in one module: it sets the class constants and implements `_init`,
+    `_obs`, `_success`, `_phase`, `_metrics`, its scripted expert `expert_action` and, for the
+    dynamic variant, `_disturb`. Fields are the overridable configuration
+    (`a3_jax.envs.make(name, **overrides)`), except `dynamic`, which the registry fixes.
 
     Attributes:
-      name: registered task name.
       episode_length: time limit, control steps.
       substeps: physics steps per control step.
       timestep: physics timestep (s); `control_dt = substeps * timestep`.
@@ -163,7 +108,6 @@ class ManipulationEnv:
       disturb_window: (first, last) control step, inclusive, between which the displacement happens.
     """
 
-    name: str
     episode_length: int
     substeps: int = 4
     timestep: float = 0.01
@@ -174,10 +118,12 @@ class ManipulationEnv:
     dynamic: bool = False
     disturb_window: tuple[int, int] = (20, 45)
 
+    TASK: ClassVar[str]  # the nominal task's name
     XML: ClassVar[str]
     OBS_DIM: ClassVar[int]
     USE_YAW: ClassVar[bool]
-    FIXED: ClassVar[tuple[str, ...]] = ("name", "dynamic")
+    HAS_DYNAMIC: ClassVar[bool] = False  # the registry adds a `_dynamic` variant (needs `_disturb`)
+    FIXED: ClassVar[tuple[str, ...]] = ("dynamic",)
 
     def __post_init__(self):
         if self.episode_length < 1:
@@ -195,6 +141,16 @@ class ManipulationEnv:
             raise ValueError(f"disturb_window must be 0 <= first <= last, got {self.disturb_window}")
 
     # ----------------------------------------------------------------------------------- attributes
+    @property
+    def name(self) -> str:
+        """Registered name: the task's, with `_dynamic` appended for the dynamic variant."""
+        return f"{self.TASK}_dynamic" if self.dynamic else self.TASK
+
+    @property
+    def nominal_name(self) -> str:
+        """The nominal task's name, also for its dynamic variant (`push_dynamic` -> `push`)."""
+        return self.TASK
+
     @property
     def obs_dim(self) -> int:
         return self.OBS_DIM
@@ -225,14 +181,14 @@ class ManipulationEnv:
     @property
     def mj_model(self) -> mujoco.MjModel:
         """The CPU `mujoco.MjModel` of this task (same scene and options as the MJX model)."""
-        return load_mj_model(self.XML, self.timestep, self.solver_iterations, self.ls_iterations)
+        return scene.load_mj_model(self.XML, self.timestep, self.solver_iterations, self.ls_iterations)
 
     @property
     def mjx_model(self) -> mjx.Model:
-        return _mjx_model_and_data(self.XML, self.timestep, self.solver_iterations, self.ls_iterations)[0]
+        return scene.mjx_model_and_data(self.XML, self.timestep, self.solver_iterations, self.ls_iterations)[0]
 
     def _template_data(self) -> mjx.Data:
-        return _mjx_model_and_data(self.XML, self.timestep, self.solver_iterations, self.ls_iterations)[1]
+        return scene.mjx_model_and_data(self.XML, self.timestep, self.solver_iterations, self.ls_iterations)[1]
 
     # ---------------------------------------------------------------------------------- task hooks
     def _init(self, key: jax.Array, data: mjx.Data) -> tuple[mjx.Data, dict[str, jax.Array]]:
@@ -261,6 +217,18 @@ class ManipulationEnv:
         May change only `_DISTURBED_FIELDS` of `data` and existing `info` entries.
         """
         return data, info
+
+    def expert_action(self, state: State, mode: Any) -> jax.Array:
+        """The task's scripted expert (`a3_jax.envs.experts`): a state-feedback controller.
+
+        Args:
+          state: unbatched `State`; only `state.data` and `state.info` are read, never `state.obs`.
+          mode: the episode's `a3_jax.envs.controllers.Mode`.
+
+        Returns:
+          (action_dim,) float32 action in [-1, 1], gripper entry +-1.
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no scripted expert")
 
     # --------------------------------------------------------------------------------- interface
     def reset(self, key: jax.Array) -> State:
@@ -342,14 +310,14 @@ class ManipulationEnv:
         info = jax.tree_util.tree_map(lambda m, o: jnp.where(hit, m, o), moved_info, info)
         info = {**info, "disturbed": info["disturbed"] | hit}
 
-        hand0 = data.qpos[HAND_QPOS]
-        low, high = jnp.asarray(WORKSPACE_LOW), jnp.asarray(WORKSPACE_HIGH)
+        hand0 = data.qpos[scene.HAND_QPOS]
+        low, high = jnp.asarray(scene.WORKSPACE_LOW), jnp.asarray(scene.WORKSPACE_HIGH)
         pos1 = jnp.clip(hand0[:3] + action[:3] * self.xyz_scale, low, high)
         yaw1 = hand0[3]
         if self.USE_YAW:
-            yaw1 = jnp.clip(hand0[3] + action[3] * self.yaw_scale, -YAW_LIMIT, YAW_LIMIT)
+            yaw1 = jnp.clip(hand0[3] + action[3] * self.yaw_scale, -scene.YAW_LIMIT, scene.YAW_LIMIT)
         hand1 = jnp.concatenate([pos1, yaw1[None]])
-        target = jnp.where(action[-1] > 0, FINGER_CLOSED, FINGER_OPEN)
+        target = jnp.where(action[-1] > 0, scene.FINGER_CLOSED, scene.FINGER_OPEN)
         ctrl = jnp.where(finite, jnp.full_like(data.ctrl, target), data.ctrl)
         simulated = self._simulate(data.replace(ctrl=ctrl), hand0, hand1)
         # A diverged simulation (non-finite positions or velocities) is discarded: the episode ends
@@ -381,51 +349,11 @@ class ManipulationEnv:
         def substep(data, i):
             hand = hand0 + (i / self.substeps) * (hand1 - hand0)
             data = data.replace(
-                qpos=data.qpos.at[HAND_QPOS].set(hand),
-                qvel=data.qvel.at[HAND_QPOS].set(velocity),
+                qpos=data.qpos.at[scene.HAND_QPOS].set(hand),
+                qvel=data.qvel.at[scene.HAND_QPOS].set(velocity),
             )
             return mjx.step(model, data), None
 
         data, _ = jax.lax.scan(substep, data, jnp.arange(self.substeps, dtype=jnp.float32))
-        return data.replace(qpos=data.qpos.at[HAND_QPOS].set(hand1), qvel=data.qvel.at[HAND_QPOS].set(velocity))
-
-
-# ------------------------------------------------------------------------------ shared state helpers
-def hand_pos(data: mjx.Data) -> jax.Array:
-    """(3,) end-effector (grasp point) position, m."""
-    return data.qpos[0:3]
-
-
-def hand_yaw(data: mjx.Data) -> jax.Array:
-    """() end-effector yaw, rad."""
-    return data.qpos[3]
-
-
-def finger_opening(data: mjx.Data) -> jax.Array:
-    """() distance between the finger pads' inner faces, m."""
-    return data.qpos[4] + data.qpos[5]
-
-
-def gripper_closing(data: mjx.Data) -> jax.Array:
-    """() bool, the last gripper command was 'close'."""
-    return data.ctrl[0] < 0.5 * FINGER_OPEN
-
-
-def set_hand(data: mjx.Data, pos: jax.Array, yaw: jax.Array, opening: float = 2 * FINGER_OPEN) -> mjx.Data:
-    """Places the hand at `pos` (3,) m with `yaw` rad and the fingers at `opening` m, at rest."""
-    qpos = data.qpos.at[0:3].set(pos).at[3].set(yaw).at[4:6].set(0.5 * opening)
-    return data.replace(
-        qpos=qpos, qvel=jnp.zeros_like(data.qvel), ctrl=jnp.full_like(data.ctrl, FINGER_OPEN)
-    )
-
-
-def free_body(data: mjx.Data, qpos_adr: int) -> tuple[jax.Array, jax.Array]:
-    """(3,) position and (4,) quaternion of the free joint whose qpos starts at `qpos_adr`."""
-    return data.qpos[qpos_adr : qpos_adr + 3], data.qpos[qpos_adr + 3 : qpos_adr + 7]
-
-
-def set_free_body(data: mjx.Data, qpos_adr: int, dof_adr: int, pos: jax.Array, yaw: jax.Array) -> mjx.Data:
-    """Places a free body upright at `pos` (3,) with `yaw`, at rest."""
-    qpos = data.qpos.at[qpos_adr : qpos_adr + 3].set(pos).at[qpos_adr + 3 : qpos_adr + 7].set(yaw_quat(yaw))
-    qvel = data.qvel.at[dof_adr : dof_adr + 6].set(0.0)
-    return data.replace(qpos=qpos, qvel=qvel)
+        hand = scene.HAND_QPOS
+        return data.replace(qpos=data.qpos.at[hand].set(hand1), qvel=data.qvel.at[hand].set(velocity))

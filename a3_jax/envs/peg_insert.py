@@ -26,6 +26,9 @@ fixture's top (inserting).
 Dynamic variant (`peg_insert_dynamic`): once, at a random step in `disturb_window`, the fixture jumps
 to a new random place (at least 12 cm from the peg, 8 cm from where it was) with a new random yaw.
 
+Expert (`expert_action`): grasp the peg near its top, carry it over the hole, turn it into yaw
+alignment, insert it, keep holding (`controllers.grasp_carry_place`).
+
 Task-specific info: "goal" (3,), the peg centre when fully inserted; "hole_yaw" (), rad.
 """
 
@@ -35,7 +38,7 @@ from typing import ClassVar
 import jax
 import jax.numpy as jnp
 
-from a3_jax.envs import base, geometry
+from a3_jax.envs import base, controllers, geometry, qpos, scene
 
 PEG_HALF = 0.012  # m, half side of the square section
 PEG_HALF_Z = 0.04  # m, half length
@@ -50,7 +53,7 @@ SUCCESS_XY = 0.005
 
 def peg_bottom(data) -> jax.Array:
     """() height of the peg's bottom face above the table (m), assuming it is near upright."""
-    peg, _ = base.free_body(data, PEG_QPOS)
+    peg, _ = qpos.free_body(data, PEG_QPOS)
     return peg[2] - PEG_HALF_Z
 
 
@@ -65,12 +68,13 @@ def _place_fixture(data, xy, yaw):
 class PegInsert(base.ManipulationEnv):
     """Insert a square peg into a tight square hole (see module docstring)."""
 
-    name: str = "peg_insert"
     episode_length: int = 120
 
+    TASK: ClassVar[str] = "peg_insert"
     XML: ClassVar[str] = "peg_insert.xml"
     OBS_DIM: ClassVar[int] = 26
     USE_YAW: ClassVar[bool] = True
+    HAS_DYNAMIC: ClassVar[bool] = True
 
     def _init(self, key, data):
         k_peg, k_hole, k_py, k_hy, k_hand, k_hyaw = jax.random.split(key, 6)
@@ -79,46 +83,67 @@ class PegInsert(base.ManipulationEnv):
         quarter = jnp.pi / 4
         hole_yaw = geometry.uniform(k_hy, -quarter, quarter)
         hand = geometry.uniform(k_hand, (-0.12, -0.12, 0.14), (0.12, 0.12, 0.22))
-        data = base.set_hand(data, hand, geometry.uniform(k_hyaw, -0.3, 0.3))
-        data = base.set_free_body(data, PEG_QPOS, PEG_DOF, jnp.append(peg_xy, PEG_HALF_Z), geometry.uniform(k_py, -quarter, quarter))
+        data = qpos.set_hand(data, hand, geometry.uniform(k_hyaw, -0.3, 0.3))
+        data = qpos.set_free_body(data, PEG_QPOS, PEG_DOF, jnp.append(peg_xy, PEG_HALF_Z), geometry.uniform(k_py, -quarter, quarter))
         data = _place_fixture(data, hole_xy, hole_yaw)
         return data, {"goal": jnp.append(hole_xy, PEG_HALF_Z), "hole_yaw": hole_yaw}
 
     def _obs(self, data, info):
-        ee, yaw = base.hand_pos(data), base.hand_yaw(data)
-        peg, quat = base.free_body(data, PEG_QPOS)
+        ee, yaw = qpos.hand_pos(data), qpos.hand_yaw(data)
+        peg, quat = qpos.free_body(data, PEG_QPOS)
         goal, hole_yaw = info["goal"], info["hole_yaw"]
         hole = goal.at[2].set(0.0)
         return jnp.concatenate([
-            ee, jnp.stack([jnp.cos(yaw), jnp.sin(yaw), base.finger_opening(data)]),
+            ee, jnp.stack([jnp.cos(yaw), jnp.sin(yaw), qpos.finger_opening(data)]),
             peg, geometry.quat_rot6(quat), hole, jnp.stack([jnp.cos(4 * hole_yaw), jnp.sin(4 * hole_yaw)]),
             peg - ee, goal - peg,
         ])
 
     def _success(self, data, info):
-        peg, quat = base.free_body(data, PEG_QPOS)
+        peg, quat = qpos.free_body(data, PEG_QPOS)
         inserted = peg_bottom(data) < SUCCESS_DEPTH
         centred = jnp.linalg.norm(peg[:2] - info["goal"][:2]) < SUCCESS_XY
         return inserted & centred & (geometry.quat_up_z(quat) > 0.95)
 
     def _phase(self, data, info):
-        ee = base.hand_pos(data)
-        peg, _ = base.free_body(data, PEG_QPOS)
+        ee = qpos.hand_pos(data)
+        peg, _ = qpos.free_body(data, PEG_QPOS)
         bottom = peg_bottom(data)
-        grasp_point = peg + jnp.array([0.0, 0.0, PEG_HALF_Z - base.PAD_HALF_HEIGHT])
+        grasp_point = peg + jnp.array([0.0, 0.0, PEG_HALF_Z - scene.PAD_HALF_HEIGHT])
         grasping = (jnp.linalg.norm(ee - grasp_point) < 0.05) & (bottom < 0.005)
         inserting = (jnp.linalg.norm(peg[:2] - info["goal"][:2]) < 0.04) & (bottom < HOLE_DEPTH + 0.03)
         return (grasping | inserting).astype(jnp.int32)
 
     def _metrics(self, data, info):
-        peg, _ = base.free_body(data, PEG_QPOS)
+        peg, _ = qpos.free_body(data, PEG_QPOS)
         return {"goal_distance": jnp.linalg.norm(peg - info["goal"])}
 
     def _disturb(self, data, info):
-        peg, _ = base.free_body(data, PEG_QPOS)
+        peg, _ = qpos.free_body(data, PEG_QPOS)
         k_xy, k_yaw = jax.random.split(info["disturb_key"])
         old = info["goal"][:2]
         xy = geometry.sample_separated(k_xy, *REGION, jnp.stack([peg[:2], old]), jnp.array([0.12, 0.08]))
         yaw = geometry.uniform(k_yaw, -jnp.pi / 4, jnp.pi / 4)
         data = _place_fixture(data, xy, yaw)
         return data, {**info, "goal": jnp.append(xy, PEG_HALF_Z), "hole_yaw": yaw}
+
+    def expert_action(self, state, mode):
+        """Grasps the peg near its top, carries it over the hole, turns it into alignment, inserts it (held)."""
+        data = state.data
+        peg, quat = qpos.free_body(data, PEG_QPOS)
+        peg_yaw = geometry.quat_yaw(quat)
+        misalign = geometry.wrap_quarter(state.info["hole_yaw"] - peg_yaw)
+        top = peg[2] + PEG_HALF_Z
+        obj = controllers.Grasp(
+            pos=peg,
+            yaw=geometry.wrap_quarter(peg_yaw),
+            half_width=PEG_HALF,
+            grasp_z=top - scene.PAD_HALF_HEIGHT - 0.002 + mode.grasp_dz,
+            place=state.info["goal"],
+            place_yaw=qpos.hand_yaw(data) + misalign,
+            place_xy_tol=0.0015,
+            lift=HOLE_DEPTH + 0.015,
+            place_yaw_err=misalign,
+            place_yaw_tol=0.02,
+        )
+        return controllers.grasp_carry_place(self, state, mode, obj, release=False)

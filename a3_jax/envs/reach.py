@@ -9,6 +9,8 @@ Observation (10,) float32, metres: [0:3] end-effector position, [3] finger openi
 
 Success: end effector within 1 cm of the goal. Phase: always 0 (free space). No dynamic variant.
 
+Expert (`expert_action`): a straight or bent path to the goal at the episode's speed.
+
 Task-specific info: "goal" (3,), the goal point.
 """
 
@@ -18,7 +20,7 @@ from typing import ClassVar
 import jax
 import jax.numpy as jnp
 
-from a3_jax.envs import base, geometry
+from a3_jax.envs import base, controllers, geometry, qpos
 
 GOAL_LOW = (-0.2, -0.2, 0.05)
 GOAL_HIGH = (0.2, 0.2, 0.25)
@@ -30,9 +32,9 @@ MIN_DIST = 0.1  # m, goal to initial end effector
 class Reach(base.ManipulationEnv):
     """Reach a random goal point (see module docstring)."""
 
-    name: str = "reach"
     episode_length: int = 50
 
+    TASK: ClassVar[str] = "reach"
     XML: ClassVar[str] = "reach.xml"
     OBS_DIM: ClassVar[int] = 10
     USE_YAW: ClassVar[bool] = False
@@ -42,19 +44,25 @@ class Reach(base.ManipulationEnv):
         hand = geometry.uniform(k_hand, (-0.15, -0.15, 0.08), (0.15, 0.15, 0.22))
         # at least 10 cm away, so every episode is a real reach
         goal = geometry.sample_separated(k_goal, GOAL_LOW, GOAL_HIGH, hand[None], MIN_DIST)
-        data = base.set_hand(data, hand, jnp.zeros(()))
+        data = qpos.set_hand(data, hand, jnp.zeros(()))
         data = data.replace(mocap_pos=data.mocap_pos.at[0].set(goal))
         return data, {"goal": goal}
 
     def _obs(self, data, info):
-        ee, goal = base.hand_pos(data), info["goal"]
-        return jnp.concatenate([ee, base.finger_opening(data)[None], goal, goal - ee])
+        ee, goal = qpos.hand_pos(data), info["goal"]
+        return jnp.concatenate([ee, qpos.finger_opening(data)[None], goal, goal - ee])
 
     def _success(self, data, info):
-        return jnp.linalg.norm(base.hand_pos(data) - info["goal"]) < SUCCESS_DIST
+        return jnp.linalg.norm(qpos.hand_pos(data) - info["goal"]) < SUCCESS_DIST
 
     def _phase(self, data, info):
         return jnp.zeros((), jnp.int32)
 
     def _metrics(self, data, info):
-        return {"goal_distance": jnp.linalg.norm(base.hand_pos(data) - info["goal"])}
+        return {"goal_distance": jnp.linalg.norm(qpos.hand_pos(data) - info["goal"])}
+
+    def expert_action(self, state, mode):
+        """Straight or bent path to the goal at the episode's speed; the gripper state is a mode too."""
+        ee = qpos.hand_pos(state.data)
+        move = controllers.toward(ee, state.info["goal"], mode.speed * self.xyz_scale, mode.arc)
+        return controllers.to_action(self, move, jnp.zeros(()), jnp.where(mode.side > 0, 1.0, -1.0))

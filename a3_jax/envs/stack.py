@@ -21,6 +21,9 @@ Dynamic variant (`stack_dynamic`): once, at a random step in `disturb_window`, b
 away and set down (at rest, new random yaw) at a random place at least 10 cm from A and 8 cm from
 where it was.
 
+Expert (`expert_action`): grasp A, lift it, carry it over B, set it down centred, release
+(`controllers.grasp_carry_place`).
+
 Task-specific info: "goal" (3,), where A's centre must go: B's position + 4 cm up, updated every step.
 """
 
@@ -30,7 +33,7 @@ from typing import ClassVar
 import jax
 import jax.numpy as jnp
 
-from a3_jax.envs import base, geometry
+from a3_jax.envs import base, controllers, geometry, qpos, scene
 
 BLOCK_HALF = 0.02  # m, both blocks
 A_QPOS, A_DOF = 6, 6
@@ -42,7 +45,7 @@ MIN_SEPARATION = 0.1
 
 def goal_of(data) -> jax.Array:
     """(3,) where block A's centre must be: on top of block B."""
-    b, _ = base.free_body(data, B_QPOS)
+    b, _ = qpos.free_body(data, B_QPOS)
     return b + jnp.array([0.0, 0.0, 2 * BLOCK_HALF])
 
 
@@ -50,64 +53,80 @@ def goal_of(data) -> jax.Array:
 class Stack(base.ManipulationEnv):
     """Stack block A on block B (see module docstring)."""
 
-    name: str = "stack"
     episode_length: int = 120
 
+    TASK: ClassVar[str] = "stack"
     XML: ClassVar[str] = "stack.xml"
     OBS_DIM: ClassVar[int] = 30
     USE_YAW: ClassVar[bool] = True
+    HAS_DYNAMIC: ClassVar[bool] = True
 
     def _init(self, key, data):
         k_a, k_b, k_ya, k_yb, k_hand, k_hyaw = jax.random.split(key, 6)
         a_xy = geometry.uniform(k_a, *REGION)
         b_xy = geometry.sample_separated(k_b, *REGION, a_xy[None], MIN_SEPARATION)
         hand = geometry.uniform(k_hand, (-0.12, -0.12, 0.12), (0.12, 0.12, 0.22))
-        data = base.set_hand(data, hand, geometry.uniform(k_hyaw, -0.3, 0.3))
+        data = qpos.set_hand(data, hand, geometry.uniform(k_hyaw, -0.3, 0.3))
         quarter = jnp.pi / 4
-        data = base.set_free_body(data, A_QPOS, A_DOF, jnp.append(a_xy, BLOCK_HALF), geometry.uniform(k_ya, -quarter, quarter))
-        data = base.set_free_body(data, B_QPOS, B_DOF, jnp.append(b_xy, BLOCK_HALF), geometry.uniform(k_yb, -quarter, quarter))
+        data = qpos.set_free_body(data, A_QPOS, A_DOF, jnp.append(a_xy, BLOCK_HALF), geometry.uniform(k_ya, -quarter, quarter))
+        data = qpos.set_free_body(data, B_QPOS, B_DOF, jnp.append(b_xy, BLOCK_HALF), geometry.uniform(k_yb, -quarter, quarter))
         return data, {"goal": goal_of(data)}
 
     def _update_info(self, data, info):
         return {**info, "goal": goal_of(data)}
 
     def _obs(self, data, info):
-        ee, yaw = base.hand_pos(data), base.hand_yaw(data)
-        a, qa = base.free_body(data, A_QPOS)
-        b, qb = base.free_body(data, B_QPOS)
+        ee, yaw = qpos.hand_pos(data), qpos.hand_yaw(data)
+        a, qa = qpos.free_body(data, A_QPOS)
+        b, qb = qpos.free_body(data, B_QPOS)
         return jnp.concatenate([
-            ee, jnp.stack([jnp.cos(yaw), jnp.sin(yaw), base.finger_opening(data)]),
+            ee, jnp.stack([jnp.cos(yaw), jnp.sin(yaw), qpos.finger_opening(data)]),
             a, geometry.quat_rot6(qa), b, geometry.quat_rot6(qb), a - ee, b - a,
         ])
 
     def _success(self, data, info):
-        a, qa = base.free_body(data, A_QPOS)
-        b, _ = base.free_body(data, B_QPOS)
+        a, qa = qpos.free_body(data, A_QPOS)
+        b, _ = qpos.free_body(data, B_QPOS)
         centred = jnp.linalg.norm(a[:2] - b[:2]) < SUCCESS_XY
         on_top = jnp.abs(a[2] - b[2] - 2 * BLOCK_HALF) < 0.005
         b_down = jnp.abs(b[2] - BLOCK_HALF) < 0.005
         upright = geometry.quat_up_z(qa) > 0.95
-        released = ~base.gripper_closing(data) & (base.finger_opening(data) > 2 * BLOCK_HALF + 0.008)
+        released = ~qpos.gripper_closing(data) & (qpos.finger_opening(data) > 2 * BLOCK_HALF + 0.008)
         return centred & on_top & b_down & upright & released
 
     def _phase(self, data, info):
-        ee = base.hand_pos(data)
-        a, _ = base.free_body(data, A_QPOS)
-        b, _ = base.free_body(data, B_QPOS)
+        ee = qpos.hand_pos(data)
+        a, _ = qpos.free_body(data, A_QPOS)
+        b, _ = qpos.free_body(data, B_QPOS)
         near = jnp.linalg.norm(ee - a) < 0.05
         grasping = a[2] < BLOCK_HALF + 0.03
         placing = (jnp.linalg.norm(a[:2] - b[:2]) < 0.05) & (a[2] < b[2] + 2 * BLOCK_HALF + 0.03)
         return (near & (grasping | placing)).astype(jnp.int32)
 
     def _metrics(self, data, info):
-        a, _ = base.free_body(data, A_QPOS)
+        a, _ = qpos.free_body(data, A_QPOS)
         return {"goal_distance": jnp.linalg.norm(a - goal_of(data))}
 
     def _disturb(self, data, info):
-        a, _ = base.free_body(data, A_QPOS)
-        b, _ = base.free_body(data, B_QPOS)
+        a, _ = qpos.free_body(data, A_QPOS)
+        b, _ = qpos.free_body(data, B_QPOS)
         k_xy, k_yaw = jax.random.split(info["disturb_key"])
         xy = geometry.sample_separated(k_xy, *REGION, jnp.stack([a[:2], b[:2]]), jnp.array([MIN_SEPARATION, 0.08]))
         yaw = geometry.uniform(k_yaw, -jnp.pi / 4, jnp.pi / 4)
-        data = base.set_free_body(data, B_QPOS, B_DOF, jnp.append(xy, BLOCK_HALF), yaw)
+        data = qpos.set_free_body(data, B_QPOS, B_DOF, jnp.append(xy, BLOCK_HALF), yaw)
         return data, {**info, "goal": goal_of(data)}
+
+    def expert_action(self, state, mode):
+        """Grasps block A, carries it over B, sets it down centred on B and releases it."""
+        a, quat = qpos.free_body(state.data, A_QPOS)
+        obj = controllers.Grasp(
+            pos=a,
+            yaw=geometry.wrap_quarter(geometry.quat_yaw(quat)),
+            half_width=BLOCK_HALF,
+            grasp_z=jnp.maximum(a[2] + mode.grasp_dz, scene.WORKSPACE_LOW[2]),
+            place=goal_of(state.data),
+            place_yaw=qpos.hand_yaw(state.data),
+            place_xy_tol=0.003,
+            lift=0.05,
+        )
+        return controllers.grasp_carry_place(self, state, mode, obj, release=True)

@@ -16,7 +16,7 @@ import jax
 import mujoco
 import numpy as np
 
-from a3_jax.envs import base, render
+from a3_jax.envs import render, scene
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,19 +103,19 @@ def mjx_throughput(env, batch_size: int, steps: int = 20, repeats: int = 5, seed
 def cpu_step(env, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray) -> None:
     """One control step of `env` in plain MuJoCo (in place), the same as `ManipulationEnv.step`'s physics."""
     action = np.clip(np.nan_to_num(action, nan=0.0), -1.0, 1.0)
-    hand0 = data.qpos[base.HAND_QPOS].copy()
+    hand0 = data.qpos[scene.HAND_QPOS].copy()
     hand1 = hand0.copy()
-    hand1[:3] = np.clip(hand0[:3] + action[:3] * env.xyz_scale, base.WORKSPACE_LOW, base.WORKSPACE_HIGH)
+    hand1[:3] = np.clip(hand0[:3] + action[:3] * env.xyz_scale, scene.WORKSPACE_LOW, scene.WORKSPACE_HIGH)
     if env.USE_YAW:
-        hand1[3] = np.clip(hand0[3] + action[3] * env.yaw_scale, -base.YAW_LIMIT, base.YAW_LIMIT)
-    data.ctrl[:] = base.FINGER_CLOSED if action[-1] > 0 else base.FINGER_OPEN
+        hand1[3] = np.clip(hand0[3] + action[3] * env.yaw_scale, -scene.YAW_LIMIT, scene.YAW_LIMIT)
+    data.ctrl[:] = scene.FINGER_CLOSED if action[-1] > 0 else scene.FINGER_OPEN
     velocity = (hand1 - hand0) / env.control_dt
     for i in range(env.substeps):
-        data.qpos[base.HAND_QPOS] = hand0 + (i / env.substeps) * (hand1 - hand0)
-        data.qvel[base.HAND_QPOS] = velocity
+        data.qpos[scene.HAND_QPOS] = hand0 + (i / env.substeps) * (hand1 - hand0)
+        data.qvel[scene.HAND_QPOS] = velocity
         mujoco.mj_step(model, data)
-    data.qpos[base.HAND_QPOS] = hand1
-    data.qvel[base.HAND_QPOS] = velocity
+    data.qpos[scene.HAND_QPOS] = hand1
+    data.qvel[scene.HAND_QPOS] = velocity
 
 
 def cpu_mujoco_throughput(env, steps: int = 500, seed: int = 0) -> dict:

@@ -30,11 +30,6 @@ class TaskSetup(NamedTuple):
     policy_name: str
 
 
-def base_task(task: str) -> str:
-    """The nominal task of a dynamic variant (`push_dynamic` → `push`); its policy serves both."""
-    return task.removesuffix("_dynamic")
-
-
 def load_task(task: str, *, policy: str | None = None, perturb: str | None = None) -> TaskSetup:
     """The environment `task` (perturbed by the spec `perturb`, e.g. `"noise:0.02"`) and a policy.
 
@@ -51,14 +46,15 @@ def load_task(task: str, *, policy: str | None = None, perturb: str | None = Non
     from a3_jax.envs import perturb as perturbations
 
     env = envs.make(task)
+    nominal = env.nominal_name  # a dynamic variant's policy is its nominal task's
     if perturb:
         env = perturbations.wrap(env, perturb)
-    name = policy or base_task(task)
+    name = policy or nominal
     flow_policy, params = models.load(name)
     trained_on = models.info(name).get("tasks", [])
-    if base_task(task) not in trained_on:
-        raise ValueError(f"policy {name!r} was trained on {trained_on}, not on {base_task(task)!r}")
+    if nominal not in trained_on:
+        raise ValueError(f"policy {name!r} was trained on {trained_on}, not on {nominal!r}")
     if flow_policy.action_dim != env.action_dim:
         raise ValueError(f"policy {name!r} has action_dim {flow_policy.action_dim}, "
                          f"task {task!r} needs {env.action_dim}")
-    return TaskSetup(env, flow_policy, params, TaskObserver(trained_on.index(base_task(task))), name)
+    return TaskSetup(env, flow_policy, params, TaskObserver(trained_on.index(nominal)), name)
