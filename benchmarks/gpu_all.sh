@@ -5,7 +5,9 @@
 #   throughput  timed, the device to itself: env throughput of pick_place at batch 1 … 32768, then
 #               eval throughput with the policy in the loop at 8192 and 32768.
 #   scale       timed: env throughput of the other nominal tasks at batch 1 … 32768.
-#   sweep       the retrained policies: the fixed grid and A³ variants, every task, 1000 episodes.
+#   sweep       the retrained policies: the fixed grid and A³ variants, every task, 1000 episodes
+#               (results already in the work folder are skipped, so a warm machine resumes).
+#   paper       train, then sweep, in one call (the grid and A³ first).
 #   determinism whether two runs with one seed give the same episodes, with and without
 #               --xla_gpu_deterministic_ops (four processes at once).
 #   ablation    the released options of the authors' code, one at a time, on push and stack (1000 episodes).
@@ -22,8 +24,8 @@
 # returns few files and refuses names with '+', which results files have); unpack it here and
 # rebuild the tables with main_table.py --table-only / ablation.py --tasks "" --out DIR.
 source benchmarks/gpu_env.sh
-PHASE=${1:?usage: gpu_all.sh train|tables|throughput|scale|ablation|sweep|determinism OUT [SECONDS]}
-OUT=${2:?usage: gpu_all.sh train|tables|throughput|scale|ablation|sweep|determinism OUT [SECONDS]}
+PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism OUT [SECONDS]}
+OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism OUT [SECONDS]}
 END=$((SECONDS + ${3:-560}))
 WORK=/tmp/a3_gpu_results
 SIZES="1 8 64 512 4096 16384 32768"
@@ -31,7 +33,9 @@ mkdir -p "$WORK/logs"
 left() { echo $(( ${1:-$END} - SECONDS > 1 ? ${1:-$END} - SECONDS : 1 )); }
 pack() { tar -czf "$OUT/gpu_results.tgz.part" -C "$WORK" . && mv "$OUT/gpu_results.tgz.part" "$OUT/gpu_results.tgz"; }
 wait_packing() { while [ -n "$(jobs -r)" ]; do sleep 20; pack; done; }  # until the background runs end
-TASKS=$(python3 -c "from a3_jax import envs; print(*envs.names())" 2>/dev/null | tail -n 1)
+TASKS=${TASKS:-$(python3 -c "from a3_jax import envs; print(*envs.names())" 2>/dev/null | tail -n 1)}
+NOMINAL=${NOMINAL:-$(python3 -c "from a3_jax import envs; print(*envs.nominal_names())" 2>/dev/null | tail -n 1)}
+EVAL_EPISODES=${EVAL_EPISODES:-1000}
 ablate() {  # ablate "TASK ..." SPECS DIR: one 1000-episode, untimed ablation.py process per task, at once
   for task in $1; do
     timeout "$(left $((END - 15)))" python3 benchmarks/ablation.py --tasks "$task" --episodes 1000 --no-timing \
@@ -40,20 +44,50 @@ ablate() {  # ablate "TASK ..." SPECS DIR: one 1000-episode, untimed ablation.py
   wait_packing
 }
 
-case "$PHASE" in
-train)
-  export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.12
-  STEPS=${STEPS:-30000} EPISODES=${EPISODES:-2000}
+train_all() {  # the bundled policies, one process each, in the background; SINGLES holds the single-task pids
+  STEPS=${STEPS:-30000} EPISODES=${EPISODES:-2000} SINGLES=""
   for task in $(python3 -c "from a3_jax import envs; print(*envs.nominal_names())" | tail -n 1); do
     timeout "$(left $((END - 20)))" python3 benchmarks/train_bundled.py --tasks "$task" --no-multi --no-progress \
       --episodes "$EPISODES" --steps "$STEPS" --batch-size 512 --work /tmp/a3_train/$task \
       --bundle-root "$WORK/checkpoints" > "$WORK/logs/train_$task.log" 2>&1 &
+    SINGLES="$SINGLES $!"
   done
   timeout "$(left $((END - 20)))" python3 benchmarks/train_bundled.py --tasks pick_place,stack,peg_insert --no-single \
     --no-progress --episodes "$EPISODES" --steps "$STEPS" --multi-steps $((2 * STEPS)) --batch-size 512 \
     --work /tmp/a3_train/multi --bundle-root "$WORK/checkpoints" > "$WORK/logs/train_multi.log" 2>&1 &
+}
+evaluate_wave() {  # evaluate_wave "TASK ..." "SPEC ...": EVAL_EPISODES (1000) episodes, one process per task and spec, skipping done ones
+  for task in $1; do
+    for spec in $2; do
+      [ -f "$WORK/sweep/${task}__${spec//[^A-Za-z0-9_.+-]/-}.json" ] && continue
+      timeout "$(left $((END - 15)))" python3 -m a3_jax.cli eval --task "$task" --strategy "$spec" --episodes "$EVAL_EPISODES" \
+        --no-timing --out "$WORK/sweep" > "$WORK/logs/sweep_${task}_${spec//[^A-Za-z0-9_.+-]/-}.log" 2>&1 &
+    done
+  done
+}
+NOMINAL_SPECS="a3:inpainting=guided a3:mode_scale=decision a3-released"
+
+case "$PHASE" in
+train)
+  export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.12
+  train_all
   wait_packing
   grep -h "val loss" "$WORK"/logs/train_*.log ;;
+paper)
+  # train (STEPS default 12000 here), then, as soon as the single-task policies are exported, the
+  # main table's runs (grid and A³ on every task), then the paper-literal A³ and the nominal variants.
+  export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.05
+  STEPS=${STEPS:-12000}
+  train_all
+  for pid in $SINGLES; do while kill -0 "$pid" 2>/dev/null; do sleep 10; pack; done; done
+  grep -h "val loss" "$WORK"/logs/train_*.log
+  cp -r "$WORK/checkpoints/." a3_jax/checkpoints/
+  evaluate_wave "$TASKS" "fixed-grid a3"
+  while [ "$(jobs -r | wc -l)" -gt 1 ]; do sleep 15; pack; done  # until only the multi-task training is left
+  evaluate_wave "$TASKS" "a3-paper"
+  evaluate_wave "$NOMINAL" "$NOMINAL_SPECS"
+  wait_packing
+  ls "$WORK/sweep" | wc -l ;;
 tables)
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.07
   for task in $TASKS; do
@@ -84,14 +118,8 @@ sweep)
   # the released code. Each results file is TASK__SPEC.json (main_table.py --table-only joins them).
   if [ -d "$WORK/checkpoints" ]; then cp -r "$WORK/checkpoints/." a3_jax/checkpoints/; fi
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.05
-  for task in $TASKS; do
-    specs="fixed-grid a3 a3-paper"
-    case $task in *_dynamic) ;; *) specs="$specs a3:inpainting=guided a3:mode_scale=decision a3-released" ;; esac
-    for spec in $specs; do
-      timeout "$(left $((END - 15)))" python3 -m a3_jax.cli eval --task "$task" --strategy "$spec" --episodes 1000 \
-        --no-timing --out "$WORK/sweep" > "$WORK/logs/sweep_${task}_${spec//[:=]/-}.log" 2>&1 &
-    done
-  done
+  evaluate_wave "$TASKS" "fixed-grid a3 a3-paper"
+  evaluate_wave "$NOMINAL" "$NOMINAL_SPECS"
   wait_packing
   ls "$WORK/sweep" | wc -l ;;
 determinism)
@@ -109,7 +137,7 @@ determinism)
     python3 benchmarks/reproducibility.py "$WORK/determinism/${mode}"_[12]/stack__a3.json --out "$WORK/determinism/$mode.json"
   done
   python3 benchmarks/reproducibility.py "$WORK"/determinism/{default,deterministic}_1/stack__a3.json ;;
-*) echo "unknown phase $PHASE (train, tables, throughput, scale, ablation, sweep, determinism)"; exit 2 ;;
+*) echo "unknown phase $PHASE (train, paper, tables, throughput, scale, ablation, sweep, determinism)"; exit 2 ;;
 esac
 pack
 echo "$PHASE done with $(left) s left"
