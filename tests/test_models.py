@@ -249,9 +249,27 @@ def test_bundled_policies_load_and_run(name):
     v = policy.velocity(params, policy.encode(params, models.make_obs(state, 0)),
                         jnp.zeros((policy.horizon, policy.action_dim)), jnp.float32(0.5))
     assert bool(jnp.all(jnp.isfinite(v)))
+    # Every bundled policy declares its calibrated mode scale and its default horizon (H/2).
+    assert policy.mode_scale > 0 and policy.default_horizon == policy.horizon // 2
     size = sum(p.stat().st_size for p in pathlib.Path(models.bundle.bundled_root(), name).rglob("*")
                if p.is_file())
     assert size < 8 * 2**20
+
+
+def test_declared_metadata_reaches_the_policy_and_is_validated(tmp_path, params):
+    directory = models.save_policy(tmp_path / "p", CONFIG, params, mode_scale=0.5)
+    models.bundle.declare(str(directory), default_horizon=2)
+    policy, _ = models.load_policy(directory)
+    assert (policy.mode_scale, policy.default_horizon) == (0.5, 2)
+    assert models.info(str(directory))["checksums"]  # the arrays' record is untouched
+    for bad in ({"default_horizon": CONFIG.horizon + 1}, {"mode_scale": 0.0}):
+        with pytest.raises(ValueError, match="must be"):
+            models.bundle.declare(str(directory), **bad)
+    assert models.load_policy(directory)[0].default_horizon == 2  # nothing written on a refusal
+    meta = (directory / "policy.json").read_text().replace('"mode_scale": 0.5', '"mode_scale": -1')
+    (directory / "policy.json").write_text(meta)
+    with pytest.raises(CheckpointError, match="mode_scale"):
+        models.load_policy(directory)
 
 
 def test_load_by_name_from_the_bundle_root(tmp_path, monkeypatch, params):

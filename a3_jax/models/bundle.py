@@ -140,6 +140,24 @@ def load(name: str) -> tuple[FlaxPolicy, PolicyParams]:
     return load_policy(_resolve(name))
 
 
+def declare(name: str, **fields: Any) -> None:
+    """Adds or replaces metadata fields (e.g. `mode_scale`, `default_horizon`) in a policy's policy.json.
+
+    The arrays and their checksums are untouched; the fields are validated by loading the policy
+    with them before anything is written.
+    """
+    path = _resolve(name) / POLICY_JSON
+    meta = read_json(path, "policy metadata (policy.json)")
+    meta.update(fields)
+    config = ModelConfig.from_dict(meta["model"])
+    try:
+        dataclasses.replace(make_policy(config), mode_scale=meta.get("mode_scale"),
+                            default_horizon=meta.get("default_horizon"))
+    except ValueError as error:
+        raise ValueError(f"{path}: {error}") from error
+    write_json(path, meta)
+
+
 def info(name: str) -> dict:
     """policy.json of a bundled policy (or directory), with training.json under "training" if any."""
     directory = _resolve(name)
