@@ -1,7 +1,7 @@
 """Scripted-expert success rate per task: `python benchmarks/experts.py --out benchmarks/results/experts.json`.
 
 Runs every registered task's expert on N episodes (default 4096, one batch on a GPU) and writes the
-success rate and episode lengths with the device and versions. Logic: `a3_jax.envs.rollout.evaluate`.
+success rate and episode lengths with the device and versions. Logic: `a3_jax.envs.play.play_stats`.
 With --merge the tasks run are added to an existing results file of the same device and settings.
 """
 
@@ -14,7 +14,7 @@ import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
 import jax
 
 from a3_jax import envs
-from a3_jax.envs import experts, rollout, throughput
+from a3_jax.envs import experts, play, throughput
 
 
 def main() -> None:
@@ -38,7 +38,8 @@ def main() -> None:
         results["tasks"] = old.get("tasks", {})
     for name in args.tasks:
         env = envs.make(name)
-        stats = rollout.evaluate(env, experts.make(env), args.episodes, jax.random.PRNGKey(args.seed), args.chunk_size)
+        stats = play.play_stats(env, experts.make(env), args.episodes, jax.random.PRNGKey(args.seed),
+                                args.chunk_size)
         results["tasks"][name] = {**stats, "episode_limit": env.episode_length}
         print(f"{name:20s} success {stats['success_rate']:.4f}  mean length {stats['mean_length']:.1f}  "
               f"({stats['seconds']:.1f} s)", flush=True)

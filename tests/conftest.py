@@ -32,11 +32,11 @@ REPEATED = 16  # the first REPEATED keys appear again at the end of the batch (d
 
 @functools.lru_cache(maxsize=None)
 def _scan_o1():
-    """`a3_jax.envs.rollout`'s episode scan compiled at LLVM -O1: about 20 % less compile time than
+    """`a3_jax.envs.play`'s episode scan compiled at LLVM -O1: about 20 % less compile time than
     the default -O2, the same run time on these small batches."""
-    from a3_jax.envs import rollout
+    from a3_jax.envs import play
 
-    return jax.jit(rollout._scan, static_argnums=(0, 1), compiler_options={"xla_backend_optimization_level": 1})
+    return jax.jit(play._scan, static_argnums=(0, 1), compiler_options={"xla_backend_optimization_level": 1})
 
 
 @functools.lru_cache(maxsize=None)
@@ -44,12 +44,12 @@ def _expert_rollout(name: str):
     import numpy as np
 
     from a3_jax import envs
-    from a3_jax.envs import experts, rollout
+    from a3_jax.envs import experts, play
 
     env = envs.make(name)
     index = jax.numpy.concatenate([jax.numpy.arange(EXPERT_EPISODES), jax.numpy.arange(REPEATED)])
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(2024), i))(index)
-    result = _scan_o1()(env, experts.make(env), rollout._reset_jit(env, keys), keys)
+    result = _scan_o1()(env, experts.make(env), play._reset_jit(env, keys), keys)
     return env, keys, jax.tree_util.tree_map(np.asarray, result)
 
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from a3_jax import envs
-from a3_jax.envs import base, rollout
+from a3_jax.envs import base, play
 from a3_jax.envs.reach import Reach
 
 ALL = envs.names()
@@ -131,7 +131,7 @@ def test_same_key_same_episode_other_key_other_episode(name, expert_rollout):
     for array in (result.obs, result.actions, result.final.data.qpos, result.length):
         np.testing.assert_array_equal(array[distinct:], array[:repeated])
     # and the reset is reproducible across calls
-    again = jax.tree_util.tree_map(np.asarray, rollout._reset_jit(env, keys))
+    again = jax.tree_util.tree_map(np.asarray, play._reset_jit(env, keys))
     np.testing.assert_array_equal(again.obs, result.obs[:, 0])
     # different keys: different initial states
     assert len({tuple(np.round(o, 6)) for o in result.obs[:distinct, 0]}) == distinct
@@ -168,7 +168,7 @@ def test_phase_labels(name, expert_rollout):
 @pytest.mark.parametrize("name", RUN)
 def test_dynamic_variant_displaces_the_world_once(name, expert_rollout):
     env, keys, result = expert_rollout(name)
-    start = jax.tree_util.tree_map(np.asarray, rollout._reset_jit(env, keys))
+    start = jax.tree_util.tree_map(np.asarray, play._reset_jit(env, keys))
     disturb = start.info["disturb_step"]
     if not env.dynamic:
         assert np.all(disturb == -1) and not result.final.info["disturbed"].any()

@@ -11,7 +11,6 @@ from tqdm.auto import tqdm
 
 import a3_jax
 from a3_jax.data.dataset import FORMAT, Dataset, compute_stats, save
-from a3_jax.envs import rollout as rollouts
 
 
 def episode_keys(key: jax.Array, first: int, count: int) -> jax.Array:
@@ -33,9 +32,12 @@ def collect(
 ) -> Dataset:
     """Runs `expert` on `num_episodes` episodes of `env`, batched, and returns (and optionally saves) them.
 
-    Episodes run in chunks of `chunk_size` (`a3_jax.envs.rollout.run`: a compiled `vmap` +
-    `lax.scan` over the time limit; the last chunk is padded and the padding discarded). Episode i uses the key `fold_in(key, i)`, so the
-    dataset depends only on the key (or seed) and `num_episodes`, not on `chunk_size`.
+    Episodes run in chunks of `chunk_size` (`a3_jax.envs.play.play_compiled`: a compiled `vmap` +
+    `lax.scan` over the time limit; the last chunk is padded and the padding discarded). Episode i
+    uses the key `fold_in(key, i)`, so the dataset depends only on the key (or seed) and
+    `num_episodes`, not on `chunk_size`. An episode's steps are its `valid` ones (`Episodes.length`
+    of them: up to and including the step that ended it); its success is the absorbing final
+    state's (`a3_jax.absorbing`).
 
     Args:
       env: an environment (e.g. `a3_jax.envs.make("pick_place")`, possibly perturbed).
@@ -51,6 +53,8 @@ def collect(
     Returns:
       The `Dataset` (all episodes, successful or not; stats over the successful ones).
     """
+    from a3_jax.envs.play import play_compiled  # MuJoCo is needed only here
+
     if num_episodes < 1 or chunk_size < 1:
         raise ValueError(f"num_episodes and chunk_size must be >= 1, got {num_episodes}, {chunk_size}")
     if out is not None and os.path.exists(out) and not overwrite:
@@ -65,7 +69,7 @@ def collect(
         for c in range(math.ceil(num_episodes / batch)):
             first = c * batch
             count = min(batch, num_episodes - first)
-            result = jax.device_get(rollouts.run(env, expert, episode_keys(key, first, batch)))
+            result = jax.device_get(play_compiled(env, expert, episode_keys(key, first, batch)))
             for i in range(count):
                 n = int(result.length[i])
                 obs.append(np.asarray(result.obs[i, :n], np.float32))

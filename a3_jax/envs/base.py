@@ -29,7 +29,8 @@ is replaced by "hold": no hand motion and the previous gripper command, and
 An action of the wrong shape raises `ValueError` at trace time.
 
 Episodes end (`done`) on success or when `info["step"]` reaches `episode_length`. Stepping a done
-state returns it unchanged (absorbing), so a batched harness can keep stepping finished episodes.
+state returns it unchanged (absorbing, `a3_jax.absorbing`), so a batched harness can keep stepping
+finished episodes.
 Should the simulation ever go non-finite, that step is discarded and the episode ends as a failure
 in its last finite state with `info["diverged"]` set.
 
@@ -48,6 +49,7 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
+from a3_jax import absorbing
 from a3_jax.envs.geometry import yaw_quat
 
 # Hand joints come first in every task's qpos/qvel: x, y, z slides, yaw hinge, left, right finger.
@@ -371,7 +373,7 @@ class ManipulationEnv:
             info=info,
             metrics=self._metrics(data, info),
         )
-        return jax.tree_util.tree_map(lambda old, new: jnp.where(state.done, old, new), state, new_state)
+        return absorbing.hold_finished(state.done, state, new_state)
 
     def _simulate(self, data: mjx.Data, hand0: jax.Array, hand1: jax.Array) -> mjx.Data:
         """Runs `substeps` physics steps with the hand moving at constant velocity from hand0 to hand1."""

@@ -37,6 +37,7 @@ from typing import Any, Callable, ClassVar
 import jax
 import jax.numpy as jnp
 
+from a3_jax import absorbing
 from a3_jax.envs.base import State
 
 _SALT = 0x0B5  # folded into the reset key for the wrapper's own randomness
@@ -86,7 +87,7 @@ class ObservationWrapper:
             info["clean_obs"] = inner.obs
         obs, info = self._observe(inner.obs, info)
         new = inner.replace(obs=obs.astype(jnp.float32), info=info)
-        return jax.tree_util.tree_map(lambda old, n: jnp.where(state.done, old, n), state, new)
+        return absorbing.hold_finished(state.done, state, new)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a3_jax import integrate
+from a3_jax import absorbing, integrate
 from a3_jax.commit import A3Config
 from a3_jax.envs import experts
 from a3_jax.eval import queue as queues
@@ -199,10 +199,9 @@ def make_collect(env, policy: FlowPolicy, strategy: A3 | A3Config, episodes: int
                                  error=r.error.at[at].set(error, mode="drop"),
                                  gripper_agree=r.gripper_agree.at[at].set(agree, mode="drop"))
             stepped = jax.vmap(env.step)(carry.env, action)
-            env_state = jax.tree_util.tree_map(
-                lambda new, old: jnp.where(active.reshape(active.shape + (1,) * (new.ndim - 1)), new, old),
-                stepped, carry.env)
-            records = records._replace(success=records.success | (active & env_state.success))
+            env_state = absorbing.hold_finished(carry.env.done, carry.env, stepped)
+            records = records._replace(
+                success=absorbing.latch_success(records.success, carry.env.done, env_state.success))
             return carry._replace(env=env_state, queue=queues.advance(carry.queue, active),
                                   records=records), None
 

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
+from a3_jax import absorbing
 from a3_jax.eval import queue as queues
 from a3_jax.eval.rollout import EpisodeStats, decision_key
 
@@ -105,7 +106,8 @@ def run_host(vec_env: VectorEnv, strategy, params, key: Array, num_steps: int, *
         active = ~done
         action = np.where(active[:, None], np.asarray(queues.current_action(queue)), 0.0)
         obs, _, terminated, truncated, info = vec_env.step(action.astype(np.float32))
-        success |= active & success_fn(info, np.asarray(terminated))
+        success = absorbing.latch_success(success, done,
+                                          np.asarray(success_fn(info, np.asarray(terminated)), bool))
         steps += active
         queue = queues.advance(queue, jnp.asarray(active))
         done |= np.asarray(terminated, bool) | np.asarray(truncated, bool)

@@ -18,6 +18,7 @@ from typing import Any, Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from a3_jax import absorbing
 from a3_jax.eval import queue as queues
 
 Array = jax.Array
@@ -81,14 +82,6 @@ def default_capacity(num_envs: int) -> int:
     """C = ⌈N/32⌉: with at least 4 batches per step whenever ≥ N/8 environments decide, the
     rounding waste stays ≤ 25 %, and each batch is still large enough to fill a GPU at N ≳ 10⁴."""
     return max(1, math.ceil(num_envs / 32))
-
-
-def _where_active(active: Array, new, old):
-    """Per-environment select over pytrees whose leaves lead with the N axis."""
-    def pick(a, b):
-        return jnp.where(active.reshape(active.shape + (1,) * (a.ndim - 1)), a, b)
-
-    return jax.tree_util.tree_map(pick, new, old)
 
 
 def decision_key(key: Array, env_id: Array, decision: Array) -> Array:
@@ -173,10 +166,11 @@ def make_rollout(env, strategy, num_envs: int, *, capacity: int | None = None,
             decided = need  # every environment that needed a decision got one this step
             action = queues.current_action(carry.queue)
             stepped = jax.vmap(env.step)(carry.env, action)
-            env_state = _where_active(active, stepped, carry.env)
+            env_state = absorbing.hold_finished(carry.env.done, carry.env, stepped)
             s = carry.stats
-            stats = s._replace(success=s.success | (active & env_state.success),
-                               steps=s.steps + active.astype(jnp.int32))
+            stats = s._replace(
+                success=absorbing.latch_success(s.success, carry.env.done, env_state.success),
+                steps=s.steps + active.astype(jnp.int32))
             record = (jnp.where(decided, carry.queue.length, 0)[:m],
                       env_state.info["phase"][:m].astype(jnp.int32), active[:m])
             carry = carry._replace(env=env_state, queue=queues.advance(carry.queue, active),
