@@ -11,7 +11,6 @@ roughly (c) − (b) − (d). The policy is the reference transformer action expe
 
 import argparse
 import json
-import platform
 import time
 from pathlib import Path
 
@@ -22,6 +21,7 @@ import numpy as np
 
 from a3_jax import A3Config, cluster, commit, models
 from a3_jax.sample import sample_chunks
+from a3_jax.provenance import provenance
 from a3_jax.strategies import sample_chunk
 
 
@@ -96,8 +96,7 @@ def main() -> None:
                 print(f"unroll={int(unroll)} H={h:>2} K={k:>2}: plain {row['plain_ms']:7.2f} ms  "
                       f"K-sample {row['k_samples_ms']:7.2f}  cluster {row['cluster_ms']:6.2f}  "
                       f"commit {row['commit_ms']:7.2f}  ratio {row['ratio']:.2f}", flush=True)
-    meta = {"device": device.device_kind, "platform": device.platform, "jax": jax.__version__,
-            "host": platform.node(), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "preset": preset}
+    meta = provenance(preset=preset)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))

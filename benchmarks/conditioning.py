@@ -21,8 +21,8 @@ import numpy as np
 from a3_jax.data import collect
 from a3_jax.envs import experts
 from a3_jax.eval import conditioning
-from a3_jax.eval.evaluate import meta
 from a3_jax.eval.tasks import load_task
+from a3_jax.provenance import provenance
 
 
 def expert_observations(task: str, count: int, episodes: int, seed: int):
@@ -60,8 +60,9 @@ def main() -> None:
                   + f"  l*={r['a3_horizon']:.2f}", flush=True)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w") as f:
-        json.dump({"meta": meta(observations=args.observations, episodes=args.episodes, steps=args.steps,
-                                seed=args.seed), "gaussian": toy, "policies": rows}, f, indent=1)
+        json.dump({"meta": provenance(observations=args.observations, episodes=args.episodes,
+                                      steps=args.steps, seed=args.seed),
+                   "gaussian": toy, "policies": rows}, f, indent=1)
 
 
 if __name__ == "__main__":

@@ -26,9 +26,9 @@ import numpy as np  # noqa: E402
 
 from a3_jax import strategies  # noqa: E402
 from a3_jax.eval import diagnose  # noqa: E402
-from a3_jax.eval.evaluate import meta  # noqa: E402
 from a3_jax.eval.results import file_safe  # noqa: E402
 from a3_jax.eval.tasks import load_task  # noqa: E402
+from a3_jax.provenance import provenance  # noqa: E402
 
 
 def figure(summary: dict, title: str, path: Path) -> Path:
@@ -129,7 +129,7 @@ def main() -> None:
             print(line(row), flush=True)
             figure(row["all"], f"{task}, {spec}: {args.episodes} episodes, seed {args.seed}",
                    Path(args.plots) / f"{task}__{file_safe(spec)}.png")
-    info = meta(episodes=args.episodes, seed=args.seed, command=" ".join(["python"] + sys.argv))
+    info = provenance(episodes=args.episodes, seed=args.seed, command=" ".join(["python"] + sys.argv))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"format": "a3_jax.diagnose/1", "meta": info, "rows": rows}, indent=1))

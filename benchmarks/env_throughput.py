@@ -23,6 +23,7 @@ import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
 
 from a3_jax import envs
 from a3_jax.envs import throughput
+from a3_jax.provenance import provenance
 
 
 def main() -> None:
@@ -40,19 +41,19 @@ def main() -> None:
                         help="threads compiling a task's batch sizes (default: one per CPU core)")
     args = parser.parse_args()
 
-    device = throughput.device_description()
-    sizes = args.batch_sizes or throughput.batch_sizes_up_to(256 if device["platform"] == "cpu" else 32768)
-    results = {**device, "xla_flags": os.environ.get("XLA_FLAGS", ""), "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-               "steps": args.steps, "repeats": args.repeats, "mjx": {}, "cpu_mujoco": {}, "best": {}}
+    meta = provenance(steps=args.steps, repeats=args.repeats)
+    sizes = args.batch_sizes or throughput.batch_sizes_up_to(256 if meta["platform"] == "cpu" else 32768)
+    results = {"meta": meta, "mjx": {}, "cpu_mujoco": {}, "best": {}}
     if args.merge and os.path.exists(args.out):
         with open(args.out) as f:
             old = json.load(f)
-        if old.get("device_kind") == device["device_kind"]:
+        measured_on = old.get("meta", {}).get("device")
+        if measured_on == meta["device"]:
             for part in ("mjx", "cpu_mujoco", "best"):
                 results[part] = old.get(part, {})
         else:
-            print(f"--merge: {args.out} was measured on {old.get('device_kind')!r}, not "
-                  f"{device['device_kind']!r}; starting a new file")
+            print(f"--merge: {args.out} was measured on {measured_on!r}, not "
+                  f"{meta['device']!r}; starting a new file")
 
     def write():
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)

@@ -22,9 +22,9 @@ import jax
 import numpy as np
 
 from a3_jax import strategies
-from a3_jax.eval.evaluate import meta
 from a3_jax.eval.sharding import env_mesh, gather, sharded_rollout
 from a3_jax.eval.tasks import load_task
+from a3_jax.provenance import provenance
 
 
 def timed(setup, strategy, num_envs, mesh):
@@ -74,7 +74,7 @@ def main() -> None:
                 print(json.dumps(row), flush=True)
     out_path = Path(args.out)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    out_path.write_text(json.dumps({"meta": meta(task=args.task, devices=available), "rows": rows}, indent=1))
+    out_path.write_text(json.dumps({"meta": provenance(task=args.task, devices=available), "rows": rows}, indent=1))
     print(f"wrote {out_path}")
 
 

@@ -22,9 +22,9 @@ import jax
 import numpy as np
 
 from a3_jax import strategies
-from a3_jax.eval.evaluate import meta
 from a3_jax.eval.rollout import compiled_rollout, initial_states
 from a3_jax.eval.tasks import load_task
+from a3_jax.provenance import provenance
 
 
 def compile_rollout(setup, spec: str, num_envs: int, capacity: int | None):
@@ -82,7 +82,7 @@ def main() -> None:
     with ThreadPoolExecutor(max(1, args.compile_workers)) as pool:
         compiled = list(pool.map(lambda c: compile_rollout(setup, *c, args.capacity), configs))
     print(f"compiled {len(configs)} rollouts in {time.perf_counter() - start:.0f} s", flush=True)
-    info = meta(task=args.task, policy=setup.policy_name)
+    info = provenance(task=args.task, policy=setup.policy_name)
     kept = []
     if args.merge and out.exists():
         old = json.loads(out.read_text())

@@ -1,20 +1,20 @@
 """Scripted-expert success rate per task: `python benchmarks/experts.py --out benchmarks/results/experts.json`.
 
 Runs every registered task's expert on N episodes (default 4096, one batch on a GPU) and writes the
-success rate and episode lengths with the device and versions. Logic: `a3_jax.envs.play.play_stats`.
+success rate and episode lengths with the provenance (`a3_jax.provenance`). Logic: `a3_jax.envs.play.play_stats`.
 With --merge the tasks run are added to an existing results file of the same device and settings.
 """
 
 import argparse
 import json
 import os
-import time
 
 import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
 import jax
 
 from a3_jax import envs
-from a3_jax.envs import experts, play, throughput
+from a3_jax.envs import experts, play
+from a3_jax.provenance import provenance
 
 
 def main() -> None:
@@ -27,12 +27,11 @@ def main() -> None:
     parser.add_argument("--merge", action="store_true", help="add to an existing --out of the same device")
     args = parser.parse_args()
 
-    results = {**throughput.device_description(), "episodes": args.episodes, "seed": args.seed,
-               "xla_flags": os.environ.get("XLA_FLAGS", ""), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "tasks": {}}
+    results = {"meta": provenance(episodes=args.episodes, seed=args.seed), "tasks": {}}
     if args.merge and os.path.exists(args.out):
         with open(args.out) as f:
             old = json.load(f)
-        same = all(old.get(k) == results[k] for k in ("device_kind", "episodes", "seed"))
+        same = all(old.get("meta", {}).get(k) == results["meta"][k] for k in ("device", "episodes", "seed"))
         if not same:
             raise SystemExit(f"--merge: {args.out} has another device, episode count or seed")
         results["tasks"] = old.get("tasks", {})

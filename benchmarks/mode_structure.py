@@ -24,8 +24,8 @@ import numpy as np
 
 from a3_jax import strategies
 from a3_jax.envs import experts
-from a3_jax.eval.evaluate import meta
 from a3_jax.eval.tasks import load_task
+from a3_jax.provenance import provenance
 
 
 def structure(task: str, spec: str, episodes: int, steps: int, every: int, seed: int = 0) -> dict:
@@ -78,7 +78,7 @@ def main() -> None:
                   f"{r['all_singletons']:13.2f}  {r['singleton_over_cluster']:13.2f}  {r['mean_horizon']:.2f}", flush=True)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w") as f:
-        json.dump({"meta": meta(episodes=args.episodes, steps=args.steps, every=args.every), "rows": rows}, f,
+        json.dump({"meta": provenance(episodes=args.episodes, steps=args.steps, every=args.every), "rows": rows}, f,
                   indent=1)
 
 

@@ -18,9 +18,10 @@ import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
 
 from a3_jax import envs, models
 from a3_jax.eval import results
-from a3_jax.eval.evaluate import best_fixed, meta
+from a3_jax.eval.evaluate import best_fixed
 from a3_jax.eval.run import evaluate_task, results_name
 from a3_jax.eval.tasks import base_task
+from a3_jax.provenance import provenance
 
 
 def main() -> None:
@@ -33,7 +34,7 @@ def main() -> None:
     args = parser.parse_args()
     tasks = args.tasks.split(",") if args.tasks else list(envs.names())
     out = Path(args.out)
-    report = {"meta": meta(episodes=args.episodes, seed=args.seed), "policies": {}}
+    report = {"meta": provenance(episodes=args.episodes, seed=args.seed), "policies": {}}
     for task in tasks:
         owners = [name for name in models.available() if base_task(task) in models.info(name)["tasks"]]
         for policy in owners:

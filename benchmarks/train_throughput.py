@@ -4,18 +4,17 @@
     python benchmarks/train_throughput.py --presets tiny,small --batch-sizes 32,128 \
         --out benchmarks/results/train_throughput_cpu.json       # what a CPU run can afford
 
-Writes a JSON file with the device, the JAX version and one row per (preset, batch size).
+Writes a JSON file with the provenance (`a3_jax.provenance`: device, versions, date) and one row
+per (preset, batch size).
 """
 
 import argparse
-import datetime
 import json
 import pathlib
 
-import jax
-
 from a3_jax.models import preset
-from a3_jax.train import recipe, throughput
+from a3_jax.provenance import provenance
+from a3_jax.train import throughput
 
 
 def main() -> None:
@@ -33,9 +32,7 @@ def main() -> None:
                 preset(name), batch, steps_per_call=args.steps_per_call, repeats=args.repeats)}
             print(json.dumps(row), flush=True)
             rows.append(row)
-    result = {"benchmark": "train_throughput", "date": datetime.datetime.now().isoformat(),
-              "device": jax.devices()[0].device_kind, "backend": jax.default_backend(),
-              "machine": recipe.machine(), "jax_version": jax.__version__, "rows": rows}
+    result = {"meta": provenance(benchmark="train_throughput"), "rows": rows}
     path = pathlib.Path(args.out)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(result, indent=2) + "\n")

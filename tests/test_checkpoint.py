@@ -12,7 +12,7 @@ import jax
 import numpy as np
 import pytest
 
-from a3_jax import cli, models, train
+from a3_jax import cli, models, provenance, train
 from a3_jax.models import serialization
 from a3_jax.train import checkpoint as ckpt, chunks, state as state_lib
 from a3_jax.train.step import train_steps
@@ -194,7 +194,7 @@ def test_cli_train_equals_fit(tmp_path):
     record = info["training"]
     assert record["steps"] == setup.STEPS and record["seed"] == setup.SEED
     assert record["final_val_loss"] == metrics["final_val_loss"]
-    assert {"device_kind", "jax_version"} <= set(record["machine"]) and record["wall_time_s"] > 0
+    assert set(record["meta"]) == set(provenance.KEYS) and record["wall_time_s"] > 0
     assert [d["content_hash"] for d in record["data"]] == [
         train.content_hash(d) for d in setup.datasets()]
 

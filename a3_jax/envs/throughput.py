@@ -142,22 +142,10 @@ def cpu_mujoco_throughput(env, steps: int = 500, seed: int = 0) -> dict:
     }
 
 
-def device_description() -> dict:
-    """The default JAX device and the software versions, for results files."""
-    device = jax.devices()[0]
-    return {
-        "platform": device.platform,
-        "device_kind": device.device_kind,
-        "device_count": jax.device_count(),
-        "jax_version": jax.__version__,
-        "mujoco_version": mujoco.__version__,
-    }
-
-
 def batch_sizes_up_to(limit: int) -> list[int]:
     """[1, 2, 4, ..., <= limit]."""
     return [2**i for i in range(int(np.log2(limit)) + 1)]
 
 
 __all__ = ["CompiledRollout", "batch_sizes_up_to", "compile_mjx_rollout", "cpu_mujoco_throughput", "cpu_step",
-           "device_description", "mjx_throughput", "time_mjx_rollout"]
+           "mjx_throughput", "time_mjx_rollout"]

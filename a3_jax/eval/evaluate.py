@@ -186,13 +186,3 @@ def _paired_verdict(ours: str, theirs: str, alpha: float) -> tuple[str, float]:
         return "tie", p
     return ("A³ wins" if wins > losses else "A³ loses"), p
 
-
-def meta(**fields) -> dict:
-    """The run's provenance for a results file: versions, device, date, and `fields`."""
-    import a3_jax
-
-    device = jax.devices()[0]
-    return {"a3_jax": a3_jax.__version__, "jax": jax.__version__, "device": device.device_kind,
-            "platform": device.platform, "device_count": jax.device_count(),
-            "date": time.strftime("%Y-%m-%d %H:%M:%S"), **fields}
-

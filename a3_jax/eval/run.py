@@ -7,6 +7,7 @@ import jax
 from a3_jax.eval import evaluate as evaluation
 from a3_jax.eval import results
 from a3_jax.eval.tasks import load_task
+from a3_jax.provenance import KEYS as PROVENANCE_KEYS, provenance
 
 
 def results_name(task: str, specs: list[str], perturb: str | None) -> str:
@@ -42,17 +43,17 @@ def results_present(out_dir: str | Path, specs: list[str]) -> tuple[dict[str, li
 
 
 def merged_meta(metas: list[dict]) -> dict:
-    """One provenance line for a table built from several results files: the distinct devices, jax
-    versions and episode counts joined with " / ", and the date range. Taken from the files, not
-    from the machine that builds the table."""
+    """One provenance line for a table built from several results files: for every provenance key
+    (`a3_jax.provenance.KEYS`) and the episode count, the distinct values joined with " / " ("?"
+    where a file lacks the key), and the date range. Taken from the files, not from the machine that
+    builds the table."""
 
     def distinct(key):
         return " / ".join(dict.fromkeys(str(m.get(key, "?")) for m in metas)) or "?"
 
     dates = sorted(m.get("date", "?") for m in metas) or ["?"]
-    return {"device": distinct("device"), "platform": distinct("platform"), "jax": distinct("jax"),
-            "a3_jax": distinct("a3_jax"), "episodes": distinct("episodes"),
-            "date": dates[0] if dates[0] == dates[-1] else f"{dates[0]} … {dates[-1]}"}
+    merged = {key: distinct(key) for key in (*PROVENANCE_KEYS, "episodes") if key != "date"}
+    return {**merged, "date": dates[0] if dates[0] == dates[-1] else f"{dates[0]} … {dates[-1]}"}
 
 
 def evaluate_task(task: str, specs: list[str], *, episodes: int, seed: int = 0,
@@ -82,10 +83,10 @@ def evaluate_task(task: str, specs: list[str], *, episodes: int, seed: int = 0,
     best = evaluation.best_fixed(rows)
     if best is not None:
         progress(f"best fixed horizon: {best['strategy']} ({100 * best['success_rate']:.1f} %)")
-    meta = evaluation.meta(task=task, perturb=perturb or "", policy=setup.policy_name, seed=seed,
-                           episodes=episodes, horizon=setup.policy.horizon,
-                           default_horizon=getattr(setup.policy, "default_horizon", None),
-                           mode_scale=getattr(setup.policy, "mode_scale", None), num_steps=num_steps,
-                           strategies=specs, wall_s=timings)
+    meta = provenance(task=task, perturb=perturb or "", policy=setup.policy_name, seed=seed,
+                      episodes=episodes, horizon=setup.policy.horizon,
+                      default_horizon=getattr(setup.policy, "default_horizon", None),
+                      mode_scale=getattr(setup.policy, "mode_scale", None), num_steps=num_steps,
+                      strategies=specs, wall_s=timings)
     path = Path(out_dir) / f"{results_name(task, specs, perturb)}.json"
     return results.write(path, meta, rows, traces)

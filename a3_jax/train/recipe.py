@@ -2,13 +2,11 @@
 
 This is what `a3 train` and `benchmarks/train_bundled.py` run; everything it does is a call to the
 library (`a3_jax.data`, `a3_jax.envs`, `fit`, `a3_jax.models.save_policy`), plus a training record
-(`training.json`: steps, data, seed, machine, wall time, final losses) written next to the policy.
+(`training.json`: steps, data, seed, wall time, final losses, and under `meta` the provenance every
+results file carries, `a3_jax.provenance`) written next to the policy.
 """
 
-import os
 import pathlib
-import platform
-import sys
 import time
 from typing import Any, Sequence
 
@@ -17,6 +15,7 @@ import jax
 from a3_jax.models.bundle import TRAINING_JSON, save_policy
 from a3_jax.models.config import preset
 from a3_jax.models.serialization import write_json
+from a3_jax.provenance import provenance
 from a3_jax.train.config import TrainConfig
 from a3_jax.train.demos import Demos, as_demos, write_demos
 from a3_jax.train.fit import fit
@@ -74,15 +73,6 @@ def collect_demos(task: str, num_episodes: int, seed: int, out: Any = None) -> D
     if out is not None and not (pathlib.Path(out) / "episodes.npz").exists():
         write_demos(out, demos)
     return demos
-
-
-def machine() -> dict[str, Any]:
-    """What the run ran on: host, processor, JAX backend and device kind, versions."""
-    device = jax.devices()[0]
-    return {"host_platform": platform.platform(), "processor": platform.processor() or platform.machine(),
-            "cpu_count": os.cpu_count(), "jax_backend": jax.default_backend(),
-            "device_kind": device.device_kind, "device_count": jax.device_count(),
-            "jax_version": jax.__version__, "python": sys.version.split()[0]}
 
 
 def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = None,
@@ -153,7 +143,7 @@ def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = N
         "samples_per_second": metrics["samples_per_second"],
         "num_parameters": metrics["num_parameters"],
         "train_config": metrics["config"].to_dict(),
-        "machine": machine(),
+        "meta": provenance(),
     }
     write_json(directory / TRAINING_JSON, record)
     return directory, metrics
