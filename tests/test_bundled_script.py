@@ -6,7 +6,8 @@ import pathlib
 import jax
 import pytest
 
-from a3_jax import models, train
+from a3_jax import models
+from a3_jax.data import save
 from a3_jax.train import synthetic
 
 SCRIPT = pathlib.Path(__file__).parents[1] / "benchmarks" / "train_bundled.py"
@@ -15,8 +16,8 @@ SCRIPT = pathlib.Path(__file__).parents[1] / "benchmarks" / "train_bundled.py"
 @pytest.mark.slow
 def test_train_bundled_script(tmp_path, monkeypatch):
     for i, task in enumerate(("push", "lift")):
-        train.write_demos(tmp_path / "data" / task,
-                          synthetic.linear_demos(jax.random.key(i), 12, 20, task=task))
+        save(synthetic.linear_demos(jax.random.key(i), 12, 20, task=task),
+                  tmp_path / "data" / task)
     spec = importlib.util.spec_from_file_location("train_bundled", SCRIPT)
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)

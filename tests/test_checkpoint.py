@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from a3_jax import cli, models, provenance, train
+from a3_jax.data import content_hash, save
 from a3_jax.models import serialization
 from a3_jax.train import checkpoint as ckpt, chunks, state as state_lib
 from a3_jax.train.step import train_steps
@@ -180,7 +181,7 @@ def test_cli_train_equals_fit(tmp_path):
     """`a3 train --data ...` with the shared settings reproduces `fit`, and exports a policy."""
     dirs = []
     for d in setup.datasets():
-        train.write_demos(tmp_path / d.task, d)
+        save(d, tmp_path / d.task)
         dirs.append(str(tmp_path / d.task))
     code = cli.main(["train", "--data", *dirs, "--steps", str(setup.STEPS), "--batch-size", "64",
                      "--horizon", str(setup.H), "--preset", "tiny", "--seed", str(setup.SEED),
@@ -196,7 +197,7 @@ def test_cli_train_equals_fit(tmp_path):
     assert record["final_val_loss"] == metrics["final_val_loss"]
     assert set(record["meta"]) == set(provenance.KEYS) and record["wall_time_s"] > 0
     assert [d["content_hash"] for d in record["data"]] == [
-        train.content_hash(d) for d in setup.datasets()]
+        content_hash(d) for d in setup.datasets()]
 
 
 def test_cli_requires_tasks_or_data(tmp_path):

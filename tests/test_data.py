@@ -2,7 +2,9 @@
 
 import json
 import os
+import re
 
+import jax
 import numpy as np
 import pytest
 
@@ -141,3 +143,70 @@ def test_cli_collect(tmp_path, dataset, capsys):
 def test_collect_rejects_bad_arguments(env):
     with pytest.raises(ValueError, match="num_episodes"):
         data.collect(env, experts.make(env), 0, key=0, progress=False)
+
+
+def test_one_std_floor_for_the_stats_and_the_trained_normalisation():
+    """A constant dimension (and one below the floor) gets `STD_FLOOR`, the others their std, in the
+    dataset's stats and in the normalisation training computes from the same function."""
+    from a3_jax.train import chunks
+
+    rng = np.random.default_rng(0)
+    actions = np.stack([np.full(12, 0.5), rng.normal(size=12), 0.5 + 1e-3 * rng.normal(size=12)], 1)
+    obs = np.stack([np.full(12, 0.02), rng.normal(size=12)], 1)
+    actions, obs = actions.astype(np.float32), obs.astype(np.float32)
+    start, length, success = np.array([0, 6]), np.array([6, 6]), np.array([True, True])
+    mean, std = data.mean_std(actions)
+    assert std[0] == data.STD_FLOOR and std[2] == data.STD_FLOOR
+    assert std[1] == pytest.approx(np.float64(actions[:, 1]).std()) and std[1] > data.STD_FLOOR
+    stats = data.compute_stats(obs, actions, start, length, success)
+    np.testing.assert_array_equal(stats["action_std"], std)
+    assert stats["obs_std"][0] == data.STD_FLOOR and stats["obs_std"][1] > data.STD_FLOOR
+    ds = data.as_dataset(data.Dataset(obs, actions, start, length, success, {"task": "toy"}))
+    prepared = chunks.prepare([ds], jax.random.key(0), obs_dim=2, val_fraction=0.0)
+    np.testing.assert_array_equal(prepared.normalization.std, np.float32(std))
+    np.testing.assert_array_equal(prepared.obs_std[0], np.float32(stats["obs_std"]))
+
+
+def test_save_leaves_no_partial_dataset_under_the_final_name(tmp_path, dataset, monkeypatch):
+    def half_written(obj, f, **kwargs):
+        f.write('{"format": ')
+        raise OSError("disk full")
+
+    monkeypatch.setattr(json, "dump", half_written)
+    with pytest.raises(OSError, match="disk full"):
+        data.save(dataset, str(tmp_path / "ds"))  # episodes.npz written, meta.json half
+    assert os.listdir(tmp_path) == []  # neither the final name nor a temporary directory
+
+
+def test_validation_errors_name_the_file_and_the_problem(tmp_path, dataset):
+    out = data.save(dataset, str(tmp_path / "ds"))
+    meta_file = os.path.join(out, "meta.json")
+    meta = json.loads(open(meta_file).read())
+    with open(meta_file, "w") as f:
+        json.dump({**meta, "obs_dim": 99}, f)
+    with pytest.raises(ValueError, match=f"^{re.escape(out)}: invalid dataset: meta obs_dim 99 != "):
+        data.load(out)
+    with open(meta_file, "w") as f:
+        json.dump(meta, f)
+    arrays = {name: getattr(dataset, name) for name in data.dataset.ARRAYS if name != "success"}
+    np.savez(os.path.join(out, "episodes.npz"), **arrays)
+    with pytest.raises(ValueError, match=re.escape(os.path.join(out, "episodes.npz")) + ".*success"):
+        data.load(out)
+    bad = dataset.actions.copy()
+    bad[3, 0] = np.nan
+    with pytest.raises(ValueError, match="dataset 'reach': invalid dataset: obs and actions must be finite"):
+        data.as_dataset(dataset._replace(actions=bad))
+    with pytest.raises(ValueError, match="dtypes .* got obs float64"):
+        data.validate(dataset._replace(obs=dataset.obs.astype(np.float64)))
+
+
+def test_datasets_of_the_former_training_writer_still_load(tmp_path, dataset):
+    """`a3_jax.train.demos.write_demos` wrote uncompressed npz and took meta as given."""
+    out = tmp_path / "old"
+    out.mkdir()
+    np.savez(out / "episodes.npz", **{name: getattr(dataset, name) for name in data.dataset.ARRAYS})
+    meta = {k: v for k, v in dataset.meta.items() if k not in ("obs_dim", "action_dim", "num_episodes")}
+    (out / "meta.json").write_text(json.dumps({"format": data.FORMAT, **meta}, indent=2))
+    loaded = data.load(out)
+    assert data.content_hash(loaded) == data.content_hash(dataset)
+    assert loaded.meta["obs_dim"] == dataset.obs.shape[1]

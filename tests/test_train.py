@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from a3_jax import flow, models, train
+from a3_jax.data import Dataset, content_hash, load, save
 from a3_jax.train import chunks, recipe, state as state_lib, synthetic
 from tests import training_setup as setup
 
@@ -16,7 +17,7 @@ def small_demos(lengths=(3, 5, 2), success=(True, True, True), obs_dim=2, seed=0
     rng = np.random.default_rng(seed)
     total = sum(lengths)
     starts = np.cumsum([0, *lengths[:-1]])
-    return train.Demos(rng.normal(size=(total, obs_dim)).astype(np.float32),
+    return Dataset(rng.normal(size=(total, obs_dim)).astype(np.float32),
                        rng.normal(size=(total, 3)).astype(np.float32), starts.astype(np.int64),
                        np.asarray(lengths, np.int64), np.asarray(success), {"task": "toy"})
 
@@ -28,13 +29,13 @@ def numpy_chunk(actions, start, length, t, horizon):
     return episode[idx], (np.arange(t, t + horizon) < length).astype(np.float32)
 
 
-def test_gather_pads_with_last_action_and_masks():
+def test_chunk_batch_pads_with_last_action_and_masks():
     d = small_demos()
     data = chunks.prepare([d], jax.random.key(0), obs_dim=2, val_fraction=0.0)
     assert data.train.num_samples == 10 and data.val.num_samples == 0
     std = np.asarray(data.normalization.std)
     mean = np.asarray(data.normalization.mean)
-    obs, actions, weights = chunks.gather(data.train, jnp.arange(10), horizon=4)
+    obs, actions, weights = chunks.chunk_batch(data.train, jnp.arange(10), horizon=4)
     i = 0
     for start, length in zip(d.episode_start, d.episode_length):
         for t in range(length):
@@ -130,14 +131,14 @@ def test_train_config_validation():
     assert train.TrainConfig.from_dict(setup.CONFIG.to_dict()) == setup.CONFIG
 
 
-def test_demos_roundtrip(tmp_path):
+def test_dataset_roundtrip(tmp_path):
     d = setup.datasets()[0]
-    train.write_demos(tmp_path / "d", d)
-    back = train.read_demos(tmp_path / "d")
-    assert train.content_hash(back) == train.content_hash(d)
+    save(d, tmp_path / "d")
+    back = load(tmp_path / "d")
+    assert content_hash(back) == content_hash(d)
     assert back.meta["task"] == d.meta["task"]
     with pytest.raises(FileNotFoundError):
-        train.read_demos(tmp_path / "missing")
+        load(tmp_path / "missing")
 
 
 def test_loss_decreases():

@@ -4,10 +4,14 @@
     ds = a3_jax.data.collect(env, a3_jax.envs.experts.make(env), 1000, key=0, out="data/pick_place")
     ds = a3_jax.data.load("data/pick_place")
 
-The format is documented in `a3_jax.data.dataset` and docs/data.md.
+The format, its validation and its statistics live in `a3_jax.data.dataset` (docs/data.md); training
+reads datasets through `as_dataset`. Importing this package does not import MuJoCo (`collect` does,
+when called).
 """
 
 from a3_jax.data.collect import collect, episode_keys
-from a3_jax.data.dataset import FORMAT, STD_FLOOR, Dataset, compute_stats, load, save, validate
+from a3_jax.data.dataset import (FORMAT, STD_FLOOR, Dataset, as_dataset, compute_stats, content_hash,
+                                 identity, load, mean_std, save, stats_steps, validate)
 
-__all__ = ["FORMAT", "STD_FLOOR", "Dataset", "collect", "compute_stats", "episode_keys", "load", "save", "validate"]
+__all__ = ["FORMAT", "STD_FLOOR", "Dataset", "as_dataset", "collect", "compute_stats", "content_hash",
+           "episode_keys", "identity", "load", "mean_std", "save", "stats_steps", "validate"]

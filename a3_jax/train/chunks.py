@@ -8,7 +8,9 @@ the whole dataset lives on the device and a batch is a gather.
 Observations are stored raw (zero-padded to the model's `obs_dim`): the policy normalises them itself
 with per-task statistics, exactly as at inference. Actions are stored normalised,
 `â = (a − mean) / std`, with one set of statistics shared by all tasks (a policy has one action
-normalisation, and A³ reads its std as the acceptance threshold δ).
+normalisation, and A³ reads its std as the acceptance threshold δ). Both come from
+`a3_jax.data.mean_std` over the successful episodes' steps, std floored at `a3_jax.data.STD_FLOOR`
+(the floor the dataset's own `meta["stats"]` has): one statistics function for the whole package.
 """
 
 from typing import NamedTuple
@@ -18,16 +20,10 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from a3_jax.data.dataset import Dataset, mean_std, stats_steps
 from a3_jax.policy import Normalization
-from a3_jax.train.demos import Demos, statistics
 
 Array = jax.Array
-
-ACTION_STD_FLOOR = 1e-3
-"""Smallest action std used for normalisation: a constant dimension must not divide by zero."""
-OBS_STD_FLOOR = 1e-2
-"""Smallest observation std: a dimension constant in the data (a padded or fixed entry) must not turn
-test-time perturbations of it into huge normalised inputs."""
 
 
 @struct.dataclass
@@ -64,23 +60,14 @@ class Prepared(NamedTuple):
     val_episodes: tuple           # per task, the held-out episode ids
 
 
-def pooled_action_stats(datasets: list[Demos]) -> Normalization:
-    """One action normalisation for all datasets: the moments of their union of rows.
+def pooled_action_stats(datasets: list[Dataset]) -> Normalization:
+    """One action normalisation for all datasets: `mean_std` of the union of their statistics steps
+    (the successful episodes' steps, `a3_jax.data.stats_steps`), std floored at `STD_FLOOR`.
 
-    Each dataset contributes its stats weighted by its number of successful rows:
-    `mean = Σ nᵢ μᵢ / N`, `var = Σ nᵢ (σᵢ² + μᵢ²) / N − mean²`. Std is floored at
-    `ACTION_STD_FLOOR`.
+    For one dataset this is its `meta["stats"]` action entries (as `a3_jax.data.collect` writes them).
     """
-    counts, means, variances = [], [], []
-    for demos in datasets:
-        stats = statistics(demos)
-        counts.append(float(demos.episode_length[demos.success].sum()))
-        means.append(stats["action_mean"].astype(np.float64))
-        variances.append(stats["action_std"].astype(np.float64) ** 2)
-    w = np.asarray(counts) / max(sum(counts), 1.0)
-    mean = sum(wi * m for wi, m in zip(w, means))
-    var = sum(wi * (v + m**2) for wi, v, m in zip(w, variances, means)) - mean**2
-    std = np.maximum(np.sqrt(np.maximum(var, 0.0)), ACTION_STD_FLOOR)
+    steps = [d.actions[stats_steps(d.episode_length, d.success)] for d in datasets]
+    mean, std = mean_std(np.concatenate(steps))
     return Normalization(jnp.asarray(mean, jnp.float32), jnp.asarray(std, jnp.float32))
 
 
@@ -100,11 +87,11 @@ def split_episodes(key: Array, num_episodes: int, val_fraction: float) -> np.nda
     return mask
 
 
-def prepare(datasets: list[Demos], key: Array, obs_dim: int, val_fraction: float) -> Prepared:
+def prepare(datasets: list[Dataset], key: Array, obs_dim: int, val_fraction: float) -> Prepared:
     """Builds the train and validation `ChunkData` of several datasets (dataset i = task id i).
 
     Args:
-      datasets: one `Demos` per task, equal action_dim; only successful episodes are used.
+      datasets: one `Dataset` per task, equal action_dim; only successful episodes are used.
       key: PRNG key for the episode split (one fold per dataset).
       obs_dim: the model's obs_dim (>= every dataset's); observations are zero-padded to it.
       val_fraction: fraction of each dataset's successful episodes held out.
@@ -127,9 +114,10 @@ def prepare(datasets: list[Demos], key: Array, obs_dim: int, val_fraction: float
         d = demos.obs.shape[1]
         if d > obs_dim:
             raise ValueError(f"{demos.task}: obs_dim {d} exceeds the model's {obs_dim}")
-        stats = statistics(demos)
-        obs_mean[task, :d] = stats["obs_mean"]
-        obs_std[task, :d] = np.maximum(stats["obs_std"], OBS_STD_FLOOR)
+        # Floored like the actions: a dimension constant in the data (a fixed goal height) must not
+        # turn test-time perturbations of it into huge normalised inputs.
+        obs_mean[task, :d], obs_std[task, :d] = mean_std(
+            demos.obs[stats_steps(demos.episode_length, demos.success)])
         episodes = np.flatnonzero(demos.success)
         if episodes.size == 0:
             raise ValueError(f"{demos.task}: no successful episodes to train on")
@@ -157,8 +145,8 @@ def prepare(datasets: list[Demos], key: Array, obs_dim: int, val_fraction: float
                     tuple(val_episodes))
 
 
-def gather(data: ChunkData, samples: Array, horizon: int) -> tuple[dict, Array, Array]:
-    """The batch of samples `samples` (B,) int32: observations, chunks and loss weights.
+def chunk_batch(data: ChunkData, samples: Array, horizon: int) -> tuple[dict, Array, Array]:
+    """The training batch of samples `samples` (B,) int32: observations, chunks and loss weights.
 
     Returns:
       obs: `{"state": (B, obs_dim), "task": (B,)}` raw observations;

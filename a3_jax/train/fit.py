@@ -9,13 +9,13 @@ import jax.numpy as jnp
 import numpy as np
 import tqdm
 
+from a3_jax.data.dataset import Dataset, as_dataset, identity
 from a3_jax.models.config import ModelConfig
 from a3_jax.models.policy import init_params, make_policy
 from a3_jax.policy import PolicyParams
 from a3_jax.train import checkpoint as ckpt
 from a3_jax.train.chunks import prepare
 from a3_jax.train.config import TrainConfig
-from a3_jax.train.demos import Demos, as_demos, identity
 from a3_jax.train.state import (create_state, learning_rate_schedule, unravel_weights,
                                 weights_layout)
 from a3_jax.train.step import train_steps, validation_loss
@@ -23,7 +23,7 @@ from a3_jax.train.step import train_steps, validation_loss
 Array = jax.Array
 
 
-def resolve_model(model: ModelConfig, datasets: Sequence[Demos]) -> ModelConfig:
+def resolve_model(model: ModelConfig, datasets: Sequence[Dataset]) -> ModelConfig:
     """Fills the data-dependent sizes of `model` and checks the ones already set.
 
     `action_dim` must equal the data's; `obs_dim` must be at least the largest dataset's (larger
@@ -56,8 +56,8 @@ def fit(config: TrainConfig, datasets: Any, key: Array, *, checkpoint_dir: Any =
 
     Args:
       config: the `TrainConfig` (its model's data-dependent sizes may be 0).
-      datasets: one dataset or a sequence of them (paths, `Demos`, or objects with the arrays and
-        `meta`; see `a3_jax.train.demos`).
+      datasets: one dataset or a sequence of them (directory paths, `a3_jax.data.Dataset`s, or
+        objects with the five arrays and `meta`; see `a3_jax.data.as_dataset`).
       key: PRNG key of the run (weights init, episode split, data order, noise).
       checkpoint_dir: where to save checkpoints every `config.checkpoint_every` steps and at the
         end; None saves nothing.
@@ -77,9 +77,9 @@ def fit(config: TrainConfig, datasets: Any, key: Array, *, checkpoint_dir: Any =
       `num_train_samples`, `num_val_samples`, `num_parameters`.
     """
     config.validate()
-    single = isinstance(datasets, (str, Demos)) or hasattr(datasets, "actions") or (
+    single = isinstance(datasets, (str, Dataset)) or hasattr(datasets, "actions") or (
         hasattr(datasets, "__fspath__"))
-    demos = [as_demos(d) for d in ([datasets] if single else list(datasets))]
+    demos = [as_dataset(d) for d in ([datasets] if single else list(datasets))]
     if not demos:
         raise ValueError("fit needs at least one dataset")
     model = resolve_model(config.model, demos)

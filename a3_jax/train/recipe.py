@@ -12,12 +12,12 @@ from typing import Any, Sequence
 
 import jax
 
+from a3_jax.data.dataset import Dataset, as_dataset
 from a3_jax.models.bundle import TRAINING_JSON, save_policy
 from a3_jax.models.config import preset
 from a3_jax.models.serialization import write_json
 from a3_jax.provenance import provenance
 from a3_jax.train.config import TrainConfig
-from a3_jax.train.demos import Demos, as_demos, write_demos
 from a3_jax.train.fit import fit
 
 PRESET_TRAINING = {
@@ -54,7 +54,7 @@ def make_config(model_preset: str = "small", *, steps: int | None = None,
                        **periods, **overrides).validate()
 
 
-def collect_demos(task: str, num_episodes: int, seed: int, out: Any = None) -> Demos:
+def collect_demos(task: str, num_episodes: int, seed: int, out: Any = None) -> Dataset:
     """Demonstrations of `task` by the suite's scripted expert (`a3_jax.data.collect`).
 
     Args:
@@ -67,12 +67,7 @@ def collect_demos(task: str, num_episodes: int, seed: int, out: Any = None) -> D
     from a3_jax.envs import experts
 
     env = envs.make(task)
-    dataset = data.collect(env, experts.make(env), num_episodes, jax.random.key(seed),
-                           out=out)
-    demos = as_demos(dataset)
-    if out is not None and not (pathlib.Path(out) / "episodes.npz").exists():
-        write_demos(out, demos)
-    return demos
+    return data.collect(env, experts.make(env), num_episodes, jax.random.key(seed), out=out)
 
 
 def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = None,
@@ -102,7 +97,7 @@ def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = N
     """
     out = pathlib.Path(out)
     if data_dirs:
-        datasets = [as_demos(d) for d in data_dirs]
+        datasets = [as_dataset(d) for d in data_dirs]
         if tasks and len(tasks) != len(datasets):
             raise ValueError(f"{len(tasks)} tasks but {len(datasets)} dataset directories")
         sources = [str(pathlib.Path(d).absolute()) for d in data_dirs]
@@ -110,7 +105,7 @@ def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = N
         if not tasks:
             raise ValueError("name the task(s) to train on, or pass dataset directories")
         # A dataset collected by an earlier (interrupted) run of the same `out` is reused.
-        datasets = [as_demos(out / "data" / task) if (out / "data" / task / "meta.json").is_file()
+        datasets = [as_dataset(out / "data" / task) if (out / "data" / task / "meta.json").is_file()
                     else collect_demos(task, num_episodes, seed + i, out / "data" / task)
                     for i, task in enumerate(tasks)]
         sources = [f"collected by the scripted expert, {num_episodes} episodes, seed {seed + i}"
@@ -154,7 +149,7 @@ def default_horizon(horizon: int) -> int:
     return max(1, horizon // 2)
 
 
-def calibrate_mode_scale(model, params, datasets: Sequence[Demos], gripper_dims: int, key,
+def calibrate_mode_scale(model, params, datasets: Sequence[Dataset], gripper_dims: int, key,
                          num_obs: int = 256) -> float:
     """A³'s mode scale for a trained policy (`a3_jax.calibrate`) on `num_obs` observations spread
     evenly over the datasets' rows, each zero-padded to the model's obs_dim and tagged with its task id."""

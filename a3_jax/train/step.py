@@ -9,7 +9,7 @@ import optax
 
 from a3_jax import flow
 from a3_jax.policy import FlaxPolicy, Normalization, PolicyParams
-from a3_jax.train.chunks import ChunkData, gather
+from a3_jax.train.chunks import ChunkData, chunk_batch
 from a3_jax.train.config import TrainConfig
 from a3_jax.train.order import batch_indices
 from a3_jax.train.state import (TrainState, ema_update, make_optimizer, unravel_weights,
@@ -64,7 +64,7 @@ def train_steps(state: TrainState, data: ChunkData, obs_stats: dict, *, policy: 
     samples = batch_indices(data_key, state.step, num_steps, config.batch_size, data.num_samples)
 
     def step(state: TrainState, ids: Array):
-        obs, actions, mask = gather(data, ids, policy.horizon)
+        obs, actions, mask = chunk_batch(data, ids, policy.horizon)
         key = jax.random.fold_in(noise_key, state.step)
         loss, grads = jax.value_and_grad(chunk_loss, argnums=1)(
             policy, state.params, obs_stats, obs, actions, mask, key)
@@ -97,7 +97,7 @@ def validation_loss(weights: Any, data: ChunkData, obs_stats: dict, key: Array, 
 
     def batch(total, inputs):
         i, ids, valid = inputs
-        obs, actions, mask = gather(data, ids, policy.horizon)
+        obs, actions, mask = chunk_batch(data, ids, policy.horizon)
         mask = mask * valid[:, None, None]
         loss = chunk_loss(policy, weights, obs_stats, obs, actions, mask,
                           jax.random.fold_in(key, i))

@@ -10,7 +10,7 @@ training that used them would miss the mapping.
 import jax
 import numpy as np
 
-from a3_jax.train.demos import DATASET_FORMAT, Demos
+from a3_jax.data.dataset import FORMAT, Dataset, compute_stats
 
 Array = jax.Array
 ACTION_DIM = 3
@@ -26,7 +26,7 @@ def linear_chunk(state: np.ndarray, horizon: int, gain: float) -> np.ndarray:
 
 
 def linear_demos(key: Array, num_episodes: int, episode_length: int, *, obs_dim: int = 2,
-                 gain: float = 0.1, success_rate: float = 1.0, task: str = "linear") -> Demos:
+                 gain: float = 0.1, success_rate: float = 1.0, task: str = "linear") -> Dataset:
     """`num_episodes` episodes of `episode_length` steps of the contracting-state expert.
 
     Args:
@@ -47,13 +47,11 @@ def linear_demos(key: Array, num_episodes: int, episode_length: int, *, obs_dim:
     noise = np.asarray(jax.random.uniform(noise_key, actions.shape, minval=-1.0, maxval=1.0))
     actions = np.where(success[:, None, None], actions, noise).astype(np.float32)
     obs, actions = obs.reshape(-1, obs_dim), actions.reshape(-1, ACTION_DIM)
-    ok = np.repeat(success, episode_length)
-    stats = {"action_mean": actions[ok].mean(0).tolist(), "action_std": actions[ok].std(0).tolist(),
-             "obs_mean": obs[ok].mean(0).tolist(), "obs_std": obs[ok].std(0).tolist()}
-    meta = {"format": DATASET_FORMAT, "task": task, "num_episodes": num_episodes, "seed": None,
+    start = np.arange(num_episodes, dtype=np.int64) * episode_length
+    length = np.full((num_episodes,), episode_length, np.int64)
+    meta = {"format": FORMAT, "task": task, "num_episodes": num_episodes, "seed": None,
             "obs_dim": obs_dim, "action_dim": ACTION_DIM, "gripper_dims": 1,
             "action_scale": [1.0] * ACTION_DIM, "episode_length": episode_length,
-            "control_dt": 0.05, "stats": stats, "expert_success_rate": float(success.mean()),
-            "gain": gain}
-    return Demos(obs, actions, np.arange(num_episodes, dtype=np.int64) * episode_length,
-                 np.full((num_episodes,), episode_length, np.int64), success, meta)
+            "control_dt": 0.05, "stats": compute_stats(obs, actions, start, length, success),
+            "expert_success_rate": float(success.mean()), "gain": gain}
+    return Dataset(obs, actions, start, length, success, meta)
