@@ -2,23 +2,22 @@
 
 This is what `a3 train` and `benchmarks/train_bundled.py` run; everything it does is a call to the
 library (`a3_jax.data`, `a3_jax.envs`, `fit`, `a3_jax.models.save_policy`), plus a training record
-(`training.json`: steps, data, seed, machine, wall time, final losses) written next to the policy.
+(`training.json`: steps, data, seed, wall time, final losses, and under `meta` the provenance every
+results file carries, `a3_jax.provenance`) written next to the policy.
 """
 
-import os
 import pathlib
-import platform
-import sys
 import time
 from typing import Any, Sequence
 
 import jax
 
+from a3_jax.data.dataset import Dataset, as_dataset
 from a3_jax.models.bundle import TRAINING_JSON, save_policy
 from a3_jax.models.config import preset
 from a3_jax.models.serialization import write_json
+from a3_jax.provenance import provenance
 from a3_jax.train.config import TrainConfig
-from a3_jax.train.demos import Demos, as_demos, write_demos
 from a3_jax.train.fit import fit
 
 PRESET_TRAINING = {
@@ -55,7 +54,7 @@ def make_config(model_preset: str = "small", *, steps: int | None = None,
                        **periods, **overrides).validate()
 
 
-def collect_demos(task: str, num_episodes: int, seed: int, out: Any = None) -> Demos:
+def collect_demos(task: str, num_episodes: int, seed: int, out: Any = None) -> Dataset:
     """Demonstrations of `task` by the suite's scripted expert (`a3_jax.data.collect`).
 
     Args:
@@ -68,21 +67,7 @@ def collect_demos(task: str, num_episodes: int, seed: int, out: Any = None) -> D
     from a3_jax.envs import experts
 
     env = envs.make(task)
-    dataset = data.collect(env, experts.make(env), num_episodes, jax.random.key(seed),
-                           out=out)
-    demos = as_demos(dataset)
-    if out is not None and not (pathlib.Path(out) / "episodes.npz").exists():
-        write_demos(out, demos)
-    return demos
-
-
-def machine() -> dict[str, Any]:
-    """What the run ran on: host, processor, JAX backend and device kind, versions."""
-    device = jax.devices()[0]
-    return {"host_platform": platform.platform(), "processor": platform.processor() or platform.machine(),
-            "cpu_count": os.cpu_count(), "jax_backend": jax.default_backend(),
-            "device_kind": device.device_kind, "device_count": jax.device_count(),
-            "jax_version": jax.__version__, "python": sys.version.split()[0]}
+    return data.collect(env, experts.make(env), num_episodes, jax.random.key(seed), out=out)
 
 
 def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = None,
@@ -112,7 +97,7 @@ def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = N
     """
     out = pathlib.Path(out)
     if data_dirs:
-        datasets = [as_demos(d) for d in data_dirs]
+        datasets = [as_dataset(d) for d in data_dirs]
         if tasks and len(tasks) != len(datasets):
             raise ValueError(f"{len(tasks)} tasks but {len(datasets)} dataset directories")
         sources = [str(pathlib.Path(d).absolute()) for d in data_dirs]
@@ -120,7 +105,7 @@ def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = N
         if not tasks:
             raise ValueError("name the task(s) to train on, or pass dataset directories")
         # A dataset collected by an earlier (interrupted) run of the same `out` is reused.
-        datasets = [as_demos(out / "data" / task) if (out / "data" / task / "meta.json").is_file()
+        datasets = [as_dataset(out / "data" / task) if (out / "data" / task / "meta.json").is_file()
                     else collect_demos(task, num_episodes, seed + i, out / "data" / task)
                     for i, task in enumerate(tasks)]
         sources = [f"collected by the scripted expert, {num_episodes} episodes, seed {seed + i}"
@@ -153,7 +138,7 @@ def train_policy(tasks: Sequence[str] | None, *, out: Any, steps: int | None = N
         "samples_per_second": metrics["samples_per_second"],
         "num_parameters": metrics["num_parameters"],
         "train_config": metrics["config"].to_dict(),
-        "machine": machine(),
+        "meta": provenance(),
     }
     write_json(directory / TRAINING_JSON, record)
     return directory, metrics
@@ -164,7 +149,7 @@ def default_horizon(horizon: int) -> int:
     return max(1, horizon // 2)
 
 
-def calibrate_mode_scale(model, params, datasets: Sequence[Demos], gripper_dims: int, key,
+def calibrate_mode_scale(model, params, datasets: Sequence[Dataset], gripper_dims: int, key,
                          num_obs: int = 256) -> float:
     """A³'s mode scale for a trained policy (`a3_jax.calibrate`) on `num_obs` observations spread
     evenly over the datasets' rows, each zero-padded to the model's obs_dim and tagged with its task id."""
