@@ -9,7 +9,9 @@ from a3_jax import _xla_flags
 
 _xla_flags.set_cpu_flags()  # before JAX creates its CPU client; see _xla_flags for why.
 
-from a3_jax.commit import A3Config, CommitInfo, Commitment, commit  # noqa: E402
+from a3_jax.commit import commit  # noqa: E402
+from a3_jax.commitment import CommitInfo, Commitment  # noqa: E402
+from a3_jax.config import A3Config  # noqa: E402
 from a3_jax.policy import FlaxPolicy, FlowPolicy, Normalization, PolicyParams, normalization  # noqa: E402
 
 __version__ = "0.1.0"

@@ -13,7 +13,8 @@ import jax
 import jax.numpy as jnp
 
 from a3_jax import cluster
-from a3_jax.commit import A3Config, unit_free_states
+from a3_jax.commit import unit_free_states
+from a3_jax.config import A3Config
 from a3_jax.policy import FlowPolicy, normalization
 from a3_jax.sample import sample_chunks
 

@@ -15,7 +15,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a3_jax.commit import A3Config, commit
+from a3_jax.commit import commit
+from a3_jax.config import A3Config
 
 
 @dataclasses.dataclass(frozen=True)

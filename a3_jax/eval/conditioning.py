@@ -22,7 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from a3_jax import select, verify
-from a3_jax.commit import A3Config, commit
+from a3_jax.commit import commit
+from a3_jax.config import A3Config
 from a3_jax.eval.gaussian_field import GaussianField, ar1
 from a3_jax.flow import VelocityFn
 from a3_jax.policy import FlowPolicy, normalization

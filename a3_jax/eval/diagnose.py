@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from a3_jax import integrate
-from a3_jax.commit import A3Config
+from a3_jax.config import A3Config
 from a3_jax.envs import experts
 from a3_jax.eval import queue as queues
 from a3_jax.eval.rollout import decision_key, default_capacity, reset_key

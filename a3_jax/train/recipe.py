@@ -171,7 +171,7 @@ def calibrate_mode_scale(model, params, datasets: Sequence[Demos], gripper_dims:
     import numpy as np
 
     from a3_jax import calibrate
-    from a3_jax.commit import A3Config
+    from a3_jax.config import A3Config
     from a3_jax.models.policy import make_policy
 
     per_task = max(1, num_obs // len(datasets))
