@@ -35,8 +35,9 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
                        "policy; print the table and write a versioned JSON and CSV.")
     p.add_argument("--task", required=True, help="task name (see a3_jax.envs.names())")
     p.add_argument("--strategy", default="a3,fixed-grid",
-                   help="comma-separated: a3, a3-released, a3:FIELD=VALUE[:...] (A3Config options), fixed:L, "
-                        "fixed-grid (default: a3,fixed-grid)")
+                   help="comma-separated strategy names: a3, a3-paper, a3-released, a3:FIELD=VALUE[:...] "
+                        "(any A3Config option, e.g. a3:num_steps=5), fixed:L, fixed-grid, each fixed one "
+                        "with :num_steps=N (default: a3,fixed-grid)")
     p.add_argument("--episodes", type=int, default=64, help="episodes per strategy (per l for the grid)")
     p.add_argument("--perturb", default=None, help="observation perturbation, e.g. noise:0.02, mask:0.3, stale:3")
     p.add_argument("--policy", default=None, help="bundled policy name or directory (default: the task's)")

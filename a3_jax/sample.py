@@ -1,4 +1,8 @@
-"""Stage 1: K candidate chunks from K independent noises, in one batched pass (DESIGN §4.1)."""
+"""Stage 1: K candidate chunks from K independent noises, in one batched pass (DESIGN §4.1).
+
+The one sampler of the package: A³ draws its K candidates with it, and the fixed-horizon baseline
+(`strategies.Fixed`) its single chunk with K = 1 (bit-identical to an unbatched draw from the same
+key: the (1, H, A) noise is the (H, A) noise)."""
 
 import jax
 

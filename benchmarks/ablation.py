@@ -1,7 +1,7 @@
 """A³ variants side by side on the same episodes: which part of the rule helps or hurts, per task.
 
 For each task: `evaluate_task(task, SPECS)` with strategy names that carry `A3Config` options
-(see `a3_jax.strategies.a3_config`), one results file per task under `--out`, and `ablation.md`,
+(see `a3_jax.strategies.spec`), one results file per task under `--out`, and `ablation.md`,
 one row per task with a results file for these variants under `--out` (so the table can be
 built over several runs; `--tasks ""` only rebuilds it), one column per variant (success ± 95 % half-width, mean l*, calls/episode).
 The default variants separate the draft from the horizon: `a3:max_horizon=1` executes A³'s medoid

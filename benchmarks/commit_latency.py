@@ -20,9 +20,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a3_jax import A3Config, cluster, commit, models
+from a3_jax import A3Config, cluster, commit, models, normalization
 from a3_jax.sample import sample_chunks
-from a3_jax.strategies import sample_chunk
 
 
 def median_time(fn, args_for, repeats: int) -> float:
@@ -47,14 +46,16 @@ def measure(preset: str, horizon: int, k: int, num_steps: int, verify_steps: int
     keys = jax.random.split(jax.random.key(1), repeats + 2)
     obs = [models.make_obs(jax.random.normal(kk, (obs_dim,))) for kk in keys]
 
-    plain = jax.jit(lambda o, kk: sample_chunk(policy, params, o, kk, num_steps, unroll))
     decide = jax.jit(lambda o, kk: commit(params, o, kk, policy=policy, config=a3))
 
-    @jax.jit
-    def k_samples(o, kk):
+    def samples(o, kk, count):
         ctx = policy.encode(params, o)
-        return sample_chunks(lambda x, t: policy.velocity(params, ctx, x, t), kk, k, horizon,
+        return sample_chunks(lambda x, t: policy.velocity(params, ctx, x, t), kk, count, horizon,
                              action_dim, num_steps, unroll)
+
+    # The fixed-horizon baseline's call (`strategies.Fixed.plan`): stage 1 with K = 1, denormalised.
+    plain = jax.jit(lambda o, kk: normalization(policy, params).denormalize(samples(o, kk, 1)[0]))
+    k_samples = jax.jit(lambda o, kk: samples(o, kk, k))
 
     states = [jax.random.normal(kk, (k, horizon, action_dim - 1)) for kk in keys]
     consensus = jax.jit(lambda s: cluster.mode_consensus(s, window=a3.window, threshold=a3.cluster_threshold,

@@ -23,7 +23,7 @@ import a3_jax  # noqa: F401  (sets the XLA:CPU flags before JAX starts)
 import jax
 
 from a3_jax import envs
-from a3_jax.eval import plots
+from a3_jax.eval import plots, results
 from a3_jax.eval.evaluate import best_fixed, default_verdict, held_out_verdict, verdict
 from a3_jax.eval.run import evaluate_task, results_name, results_present
 
@@ -62,19 +62,22 @@ def markdown(per_task: dict[str, list[dict]], info: dict, a3_spec: str = "a3") -
         return "–" if result is None else f"{result[0]} (p = {'–' if result[1] is None else f'{result[1]:.3f}'})"
 
     for task, rows in per_task.items():
-        fixed = [r for r in rows if r["strategy"].startswith("fixed:")]
+        fixed = [r for r in rows if results.fixed_horizon(r) is not None]
         a3 = next(r for r in rows if r["strategy"] == a3_spec)
         best = best_fixed(rows)
         l0 = default_horizon(info, task, len(fixed))
-        default = next(r for r in fixed if r["strategy"] == f"fixed:{l0}")
+        default = next(r for r in fixed if results.fixed_horizon(r) == l0)
         held = held_out_verdict(rows, a3=a3_spec)
-        held = "–" if held is None else f"{held[2].split(':')[1]}, {judged(held[:2])}"
+        if held is not None:
+            chosen = next(r for r in fixed if r["strategy"] == held[2])
+            held = f"{results.fixed_horizon(chosen)}, {judged(held[:2])}"
+        held = held or "–"
         grid = " / ".join(f"{100 * r['success_rate']:.0f}" for r in fixed)
         lines.append(
             f"| {task} | {l0} | {pct(default)} | {default['forward_calls']:.1f} | {pct(a3)} | "
             f"{a3['mean_horizon']:.2f} | {a3['forward_calls']:.1f} | "
             f"{a3['nfe_per_episode']:.0f} ({default['nfe_per_episode']:.0f}) | "
-            f"{judged(default_verdict(rows, l0, a3=a3_spec))} | {best['strategy'].split(':')[1]}: "
+            f"{judged(default_verdict(rows, l0, a3=a3_spec))} | {results.fixed_horizon(best)}: "
             f"{pct(best)}, {best['forward_calls']:.1f} | {judged(verdict(a3, best))} | {held} | {grid} |")
     return "\n".join(lines) + "\n"
 

@@ -32,7 +32,7 @@ def structure(task: str, spec: str, episodes: int, steps: int, every: int, seed:
     """Cluster statistics of `spec`'s decisions along `episodes` expert rollouts of `task`."""
     setup = load_task(task)
     strategy = strategies.parse(spec, setup.policy)
-    if not hasattr(strategy, "config"):
+    if not isinstance(strategy, strategies.A3):
         raise SystemExit(f"{spec!r} is not an A³ strategy")
     expert = jax.jit(jax.vmap(experts.make(setup.env)))
     step = jax.jit(jax.vmap(setup.env.step))

@@ -45,10 +45,10 @@ def main() -> None:
                                      policy=policy, out_dir=out.parent / "policies" / policy,
                                      timing=False, progress=lambda line: None)
             payload = results.read(path)
-            rows = [r for r in payload["rows"] if r["strategy"].startswith("fixed:")]
+            rows = [r for r in payload["rows"] if results.fixed_horizon(r) is not None]
             best = best_fixed(rows)
             entry = {"task": task, "policy": policy, "episodes": payload["meta"]["episodes"],
-                     "best_fixed_horizon": int(best["strategy"].split(":")[1]),
+                     "best_fixed_horizon": results.fixed_horizon(best),
                      "best_success_rate": best["success_rate"],
                      "curve": [{k: r[k] for k in ("strategy", "success_rate", "ci95_low", "ci95_high",
                                                   "forward_calls", "mean_steps")} for r in rows]}

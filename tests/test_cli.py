@@ -16,6 +16,7 @@ def test_eval_then_plot(tmp_path, capsys):
     payload = json.loads(path.read_text())
     assert payload["format"] == "a3_jax.results/1" and payload["meta"]["policy"] == "reach"
     assert [r["strategy"] for r in payload["rows"]] == [f"fixed:{l}" for l in range(1, 11)]
+    assert [(r["kind"], r["horizon"]) for r in payload["rows"]] == [("fixed", l) for l in range(1, 11)]
     assert len((tmp_path / "reach__fixed-grid.csv").read_text().splitlines()) == 11
     assert cli.main(["plot", str(path)]) == 0
     assert (tmp_path / "reach__fixed-grid_tradeoff.png").stat().st_size > 1000
@@ -25,6 +26,8 @@ def test_eval_then_plot(tmp_path, capsys):
     (["eval", "--task", "lift"], "valid names: reach"),
     (["eval", "--task", "reach", "--strategy", "greedy"], "valid: a3"),
     (["eval", "--task", "reach", "--strategy", "fixed:11"], "1…10"),
+    (["eval", "--task", "reach", "--strategy", "a3,fixed:3:num_steps=0"], "num_steps must be ≥ 1"),
+    (["eval", "--task", "reach", "--strategy", "a3:num_steps=many"], "num_steps takes a int"),
     (["eval", "--task", "reach", "--perturb", "blur:3"], "blur"),
     (["eval", "--task", "reach", "--policy", "nothing-here"], "no policy named"),
 ])

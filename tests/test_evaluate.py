@@ -3,19 +3,28 @@
 import jax
 import pytest
 
+from a3_jax import A3Config, strategies
 from a3_jax.eval.evaluate import (best_fixed, choose_on_even, default_verdict, evaluate,
                                   held_out_verdict, verdict)
+from a3_jax.strategies import A3, Fixed
 from toy_env import PointPolicy, PointReach
+
+
+def _parsed(policy, names):
+    return [strategies.parse(name, policy) for name in names]
 
 
 def test_grid_rows_match_separate_fixed_runs_on_the_same_episodes():
     env, policy = PointReach(episode_length=12), PointPolicy(horizon=4)
     lines = []
-    rows, traces, timings = evaluate(env, policy, None, ["fixed-grid", "fixed:2", "a3"], episodes=6,
+    rows, traces, timings = evaluate(env, None, _parsed(policy, ["fixed-grid", "fixed:2", "a3"]), episodes=6,
                                      key=jax.random.key(0), time_decisions=False, trace_envs=2,
                                      fields={"task": "point"}, progress=lines.append)
     names = [r["strategy"] for r in rows]
     assert names == ["fixed:1", "fixed:2", "fixed:3", "fixed:4", "fixed:2", "a3"]
+    assert [(r["kind"], r.get("horizon")) for r in rows] == [
+        ("fixed", 1), ("fixed", 2), ("fixed", 3), ("fixed", 4), ("fixed", 2), ("a3", None)]
+    assert rows[0]["num_steps"] == 10 and rows[-1]["config"] == {}
     grid_2, alone_2 = rows[1], rows[4]
     for field in ("success_rate", "forward_calls", "mean_steps", "mean_horizon", "outcomes"):
         assert grid_2[field] == alone_2[field], field
@@ -30,11 +39,57 @@ def test_grid_rows_match_separate_fixed_runs_on_the_same_episodes():
 
 def test_latency_is_measured_and_gives_inference_time():
     env, policy = PointReach(episode_length=8), PointPolicy(horizon=4)
-    rows, _, _ = evaluate(env, policy, None, ["fixed:4"], episodes=2, key=jax.random.key(1),
+    rows, _, _ = evaluate(env, None, [Fixed(policy, 4)], episodes=2, key=jax.random.key(1),
                           progress=lambda line: None)
     assert rows[0]["latency_ms"] > 0
     assert rows[0]["inference_s_per_episode"] == pytest.approx(
         rows[0]["latency_ms"] / 1e3 * rows[0]["forward_calls"])
+
+
+# What `evaluate(env, policy, None, NAMES, episodes=6, key=jax.random.key(0), num_steps=N)` gave
+# before strategies were values (commit 19fca11, the string path), N = 10 and N = 5: per row the
+# outcomes, mean horizon, forward calls, NFE per episode, mean steps and horizon histogram.
+_GRID = [("fixed:1", "101111", 1.0, 37 / 6, 37 / 6, [37, 0, 0, 0]),
+         ("fixed:2", "101111", 2.0, 20 / 6, 37 / 6, [0, 20, 0, 0]),
+         ("fixed:3", "101111", 3.0, 16 / 6, 41 / 6, [0, 0, 16, 0]),
+         ("fixed:4", "001101", 4.0, 15 / 6, 53 / 6, [0, 0, 0, 15])]
+STRING_PATH = {
+    10: _GRID + [("fixed:2", "101111", 2.0, 20 / 6, 37 / 6, [0, 20, 0, 0]),
+                 ("a3", "101111", 41 / 19, 19 / 6, 6.5, [0, 17, 1, 1]),
+                 ("a3:num_samples=4:verify_steps=2", "101111", 42 / 19, 19 / 6, 41 / 6, [0, 16, 2, 1])],
+}
+STRING_PATH[5] = STRING_PATH[10]
+STRING_NFE = {10: [370 / 6, 200 / 6, 160 / 6, 25.0, 200 / 6, 380.0, 1064 / 6],
+              5: [185 / 6, 100 / 6, 80 / 6, 12.5, 100 / 6, 1520 / 6, 114.0]}
+
+
+@pytest.mark.parametrize("num_steps", [10, 5])
+def test_values_give_the_rows_the_string_path_gave(num_steps):
+    """`evaluate` on values (built directly: the grid, a Fixed and two A3 objects) plays the same
+    episodes with the same outcomes as the names did before; `num_steps` now travels in the values
+    (`fixed:2:num_steps=5`, `a3:num_steps=5`)."""
+    env, policy = PointReach(episode_length=12), PointPolicy(horizon=4, scatter_from=2)
+    values = [Fixed(policy, None, num_steps), Fixed(policy, 2, num_steps), A3(policy, A3Config(num_steps=num_steps)),
+              A3(policy, A3Config(num_samples=4, verify_steps=2, num_steps=num_steps))]
+    rows, _, _ = evaluate(env, None, values, episodes=6, key=jax.random.key(0), time_decisions=False,
+                          trace_envs=0, progress=lambda line: None)
+    steps_option = "" if num_steps == 10 else f":num_steps={num_steps}"
+    names = [f"fixed:{l}{steps_option}" for l in (1, 2, 3, 4, 2)] + [
+        "a3" + steps_option, f"a3:num_samples=4{steps_option}:verify_steps=2"]
+    assert [row["strategy"] for row in rows] == names  # canonical names of the values
+    for row, (name, outcomes, horizon, calls, steps, hist), nfe in zip(rows, STRING_PATH[num_steps],
+                                                                       STRING_NFE[num_steps]):
+        assert row["outcomes"] == outcomes and row["horizon_hist"] == hist
+        for field, value in (("mean_horizon", horizon), ("forward_calls", calls), ("mean_steps", steps),
+                             ("nfe_per_episode", nfe)):
+            assert row[field] == pytest.approx(value, rel=1e-12), (name, field)
+    # The same values from their names give the same rows.
+    parsed = _parsed(policy, [v.name for v in values])
+    again, _, _ = evaluate(env, None, parsed, episodes=6, key=jax.random.key(0), time_decisions=False,
+                           trace_envs=0, progress=lambda line: None)
+    assert again == rows
+    with pytest.raises(TypeError, match="strategies.parse"):
+        evaluate(env, None, ["a3"], episodes=1, key=jax.random.key(0))
 
 
 def _row(outcomes):

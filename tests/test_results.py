@@ -6,8 +6,15 @@ import math
 import numpy as np
 import pytest
 
+from a3_jax import strategies
 from a3_jax.eval import plots, results
 from a3_jax.eval.rollout import EpisodeStats
+from toy_env import PointPolicy
+
+
+def named(name: str):
+    """The strategy value of `name` on a policy of H = 5."""
+    return strategies.parse(name, PointPolicy(horizon=5))
 
 
 def stats(n=10, wins=7, h=5):
@@ -32,15 +39,16 @@ def test_wilson_interval_known_values():
 
 def test_summarize_and_split():
     s = stats()
-    row = results.summarize(s, "a3", task="push")
+    row = results.summarize(s, named("a3"), task="push")
     assert row["success_rate"] == 0.7 and row["episodes"] == 10
+    assert (row["strategy"], row["kind"], row["config"]) == ("a3", "a3", {})
     assert row["mean_horizon"] == pytest.approx(s.horizon_sum.sum() / s.decisions.sum())
     assert row["forward_calls"] == pytest.approx(s.decisions.mean())
     assert sum(row["horizon_hist"]) == s.decisions.sum()
     parts = results.split_by(s, np.arange(10) % 2 + 1)
     assert sorted(parts) == [1, 2] and parts[1].success.shape == (5,)
     assert row["outcomes"] == "1111111000"  # episode order
-    assert results.summarize(parts[1], "fixed:1")["outcomes"] == "11110"  # episodes 0, 2, 4, 6, 8
+    assert results.summarize(parts[1], named("fixed:1"))["outcomes"] == "11110"  # episodes 0, 2, 4, 6, 8
     timed = results.with_latency(row, 0.002)
     assert timed["inference_s_per_episode"] == pytest.approx(0.002 * row["forward_calls"])
 
@@ -68,8 +76,27 @@ def test_mcnemar_known_values_and_reference():
         results.mcnemar_p("10", "101")
 
 
+def test_rows_record_the_strategy_and_older_rows_are_read_from_their_names():
+    for name, fields in [("fixed:5", {"kind": "fixed", "horizon": 5, "num_steps": 10}),
+                         ("fixed:2:num_steps=3", {"kind": "fixed", "horizon": 2, "num_steps": 3}),
+                         ("a3", {"kind": "a3", "config": {}}),
+                         ("a3-paper", {"kind": "a3", "config": {"temperature": 2.0, "cluster_threshold": 1.0,
+                                                                "mode_scale": "fixed"}}),
+                         ("a3:inpainting=guided", {"kind": "a3", "config": {"inpainting": "guided"}})]:
+        row = results.summarize(stats(), named(name))
+        assert row["strategy"] == name and {k: row[k] for k in fields} == fields
+        old = {k: v for k, v in row.items() if k not in ("kind", "horizon", "num_steps", "config")}
+        for r in (row, old):  # a row as written now, and as files written before kept it
+            assert results.kind(r) == fields["kind"]
+            assert results.fixed_horizon(r) == fields.get("horizon")
+    assert results.kind({"strategy": "something-else"}) is None
+    assert results.fixed_horizon({"strategy": "something-else"}) is None
+    csv_head = results.rows_csv([results.summarize(stats(), named("fixed:5"))]).splitlines()
+    assert csv_head[0].endswith(",kind,horizon") and csv_head[1].endswith(",fixed,5")
+
+
 def test_files_are_complete_or_absent(tmp_path, monkeypatch):
-    rows = [results.summarize(stats(), "a3", task="push", perturb="")]
+    rows = [results.summarize(stats(), named("a3"), task="push", perturb="")]
     path = results.write(tmp_path / "r.json", {"task": "push", "horizon": 5}, rows)
     assert results.read(path)["rows"][0]["strategy"] == "a3"
     assert (tmp_path / "r.csv").read_text().splitlines()[0].startswith("task,perturb,strategy")
@@ -92,8 +119,8 @@ def test_files_are_complete_or_absent(tmp_path, monkeypatch):
 
 
 def test_plots_are_drawn(tmp_path):
-    rows = [results.summarize(stats(wins=w), f"fixed:{l}", task="push") for l, w in ((1, 9), (3, 8), (5, 5))]
-    rows.append(results.summarize(stats(wins=9), "a3", task="push"))
+    rows = [results.summarize(stats(wins=w), named(f"fixed:{l}"), task="push") for l, w in ((1, 9), (3, 8), (5, 5))]
+    rows.append(results.summarize(stats(wins=9), named("a3"), task="push"))
     t = 30
     trace = {"env_ids": [0, 1], "horizon": np.tile([3, 0, 0], (2, 10)),
              "phase": (np.arange(t) > 15)[None].repeat(2, 0).astype(int), "active": np.ones((2, t), bool)}
@@ -101,12 +128,16 @@ def test_plots_are_drawn(tmp_path):
     made = plots.plot_results(path)
     assert len(made) == 3 and all(p.exists() and p.stat().st_size > 1000 for p in made)
     print(results.table(rows))
+    # Rows of files written before rows recorded kind and horizon: told apart by their names.
+    old = [{k: v for k, v in r.items() if k not in ("kind", "horizon", "num_steps", "config")} for r in rows]
+    path = results.write(tmp_path / "old.json", {"task": "push", "horizon": 5}, old, {"a3": trace})
+    assert [p.name for p in plots.plot_results(path)] == [p.name.replace("res", "old") for p in made]
 
 
 def test_every_adaptive_strategy_is_drawn_and_option_names_make_plain_file_names(tmp_path, monkeypatch):
     names = ["a3", "a3-released", "a3:delta_scale=0.5", "a3:max_horizon=1", "a3:num_samples=16"]
-    rows = [results.summarize(stats(wins=5), "fixed:1", task="push")]
-    rows += [results.summarize(stats(wins=w), name, task="push") for w, name in enumerate(names, 3)]
+    rows = [results.summarize(stats(wins=5), named("fixed:1"), task="push")]
+    rows += [results.summarize(stats(wins=w), named(name), task="push") for w, name in enumerate(names, 3)]
     trace = {"env_ids": [0], "horizon": np.tile([3, 0, 0], (1, 10)), "phase": np.zeros((1, 30), int),
              "active": np.ones((1, 30), bool)}
     path = results.write(tmp_path / "res.json", {"task": "push", "horizon": 5}, rows,
@@ -154,12 +185,12 @@ def test_reproducibility_counts_the_episodes_two_runs_disagree_on(tmp_path):
     spec.loader.exec_module(module)
     first = stats(wins=7)
     second = first._replace(success=np.array([1, 1, 1, 1, 1, 1, 0, 1, 0, 0], bool))  # episodes 6, 7 flipped
-    paths = [results.write(tmp_path / f"run{i}.json", {"seed": 0}, [results.summarize(s, "a3"),
-                                                                    results.summarize(first, "fixed:1")])
+    paths = [results.write(tmp_path / f"run{i}.json", {"seed": 0}, [results.summarize(s, named("a3")),
+                                                                    results.summarize(first, named("fixed:1"))])
              for i, s in enumerate([first, second])]
     table = module.compare([str(p) for p in paths])
     assert table["a3"] == {"episodes": 10, "success": [0.7, 0.7], "differing": [0, 2]}
     assert table["fixed:1"]["differing"] == [0, 0]
-    short = results.write(tmp_path / "short.json", {}, [results.summarize(stats(n=8), "a3")])
+    short = results.write(tmp_path / "short.json", {}, [results.summarize(stats(n=8), named("a3"))])
     with pytest.raises(SystemExit, match="different numbers of episodes"):
         module.compare([str(paths[0]), str(short)])

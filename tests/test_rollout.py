@@ -139,37 +139,3 @@ def test_nfe_and_horizon_histogram_are_consistent():
     np.testing.assert_array_equal(out.stats.nfe, out.stats.decisions * config.nfe(5))
     counts = np.asarray(out.stats.horizon_counts)
     np.testing.assert_array_equal((counts * np.arange(1, 6)).sum(1), out.stats.horizon_sum)
-
-
-def test_bad_strategy_names_and_horizons_are_rejected():
-    policy = PointPolicy(horizon=5)
-    with pytest.raises(ValueError, match="valid: a3"):
-        strategies.parse("greedy", policy)
-    with pytest.raises(ValueError, match="1…5"):
-        strategies.parse("fixed:6", policy)
-    with pytest.raises(ValueError, match="1…5"):
-        strategies.parse("fixed:0", policy)
-    with pytest.raises(ValueError, match="1…5"):
-        strategies.Fixed(policy, 9)
-    assert strategies.parse("fixed:3", policy).name == "fixed:3"
-    assert strategies.parse("a3-released", policy).name == "a3-released"
-
-
-def test_a3_options_in_strategy_names_set_the_config_and_name_the_results():
-    policy = PointPolicy(horizon=5)
-    strategy = strategies.parse("a3:delta_scale=0.5:num_samples=16:max_horizon=1", policy, num_steps=4)
-    assert strategy.config == A3Config(delta_scale=0.5, num_samples=16, max_horizon=1, num_steps=4)
-    assert strategy.name == "a3:delta_scale=0.5:num_samples=16:max_horizon=1"
-    released = strategies.parse("a3-released:bonus_action=false", policy).config
-    assert released == A3Config.released(bonus_action=False)
-    assert strategies.parse("a3:max_horizon=none", policy).config.max_horizon is None
-    guided = strategies.parse("a3:inpainting=guided:max_guidance=2", policy).config
-    assert guided == A3Config(inpainting="guided", max_guidance=2.0)
-    rejected = [("a3:K=16", "FIELD one of num_samples"), ("a3:delta_scale", "FIELD=VALUE"),
-                ("a3:delta_scale=big", "takes a float"), ("a3:bonus_action=1", "true/false"),
-                ("a3:delta_scale=0", "delta_scale must be > 0"), ("a3:max_horizon=6", "max_horizon must be in 1…5"),
-                ("a3:min_horizon=6:max_horizon=none", "min_horizon must be in 1…5"),
-                ("a3:inpainting=soft", "inpainting must be one of")]
-    for spec, message in rejected:
-        with pytest.raises(ValueError, match=message):
-            strategies.parse(spec, policy)

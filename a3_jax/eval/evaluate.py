@@ -1,22 +1,23 @@
 """Evaluate commitment strategies on an environment: rollouts, summaries, traces, timings.
 
-`evaluate` is what `a3 eval`, `a3 demo` and the benchmarks call. Every strategy plays the same
-episodes (episode e is reset from the same key). The fixed-horizon grid runs as one rollout:
+`evaluate` is what `a3 eval`, `a3 demo` and the benchmarks call, with strategy values (names are
+parsed at the edges, `a3_jax.strategies.spec`). Every strategy plays the same episodes (episode e
+is reset from the same key). The fixed-horizon grid, `Fixed(policy, None)`, runs as one rollout:
 environment i plays episode i // H with l = 1 + (i mod H), so the grid compiles once and every l
 sees the same `episodes` episodes as every other strategy.
 """
 
 import time
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import jax
 import numpy as np
 
-from a3_jax import strategies as strategy_lib
 from a3_jax.eval import results
 from a3_jax.eval.latency import decision_latency
 from a3_jax.eval.rollout import rollout
 from a3_jax.eval.sharding import gather, sharded_rollout
+from a3_jax.strategies import Fixed, Strategy, grid_states
 
 
 def _run(env, strategy, params, key, num_envs, state, episode_ids, *, sharded, **kwargs):
@@ -29,20 +30,25 @@ def _run(env, strategy, params, key, num_envs, state, episode_ids, *, sharded, *
     return gather(out)
 
 
-def evaluate(env, policy, params, specs: list[str], *, episodes: int, key: jax.Array,
-             observe: Callable | None = None, num_steps: int = 10, capacity: int | None = None,
-             sharded: bool = True, trace_envs: int = 4, time_decisions: bool = True,
-             fields: dict | None = None, progress: Callable[[str], Any] = print) -> tuple[list[dict], dict, dict]:
-    """Evaluates each strategy spec (`a3`, `a3-released`, `fixed:L`, `fixed-grid`) on `episodes` episodes.
+def is_grid(strategy: Strategy) -> bool:
+    """`Fixed(policy, None)`: the fixed-horizon grid, every l = 1 … H in one rollout."""
+    return isinstance(strategy, Fixed) and strategy.horizon is None
+
+
+def evaluate(env, params, strategies: Sequence[Strategy], *, episodes: int, key: jax.Array,
+             observe: Callable | None = None, capacity: int | None = None, sharded: bool = True,
+             trace_envs: int = 4, time_decisions: bool = True, fields: dict | None = None,
+             progress: Callable[[str], Any] = print) -> tuple[list[dict], dict, dict]:
+    """Evaluates each strategy on `episodes` episodes, the same episodes for all.
 
     Args:
       env: a suite environment (`reset`, `step`, `episode_length`).
-      policy, params: the `FlowPolicy` and its parameters.
-      specs: strategy names, see `a3_jax.strategies.parse`.
+      params: the policy's parameters (every strategy's `policy` takes them).
+      strategies: strategy values, e.g. `A3(policy, A3Config())`, `Fixed(policy, 5)`, or
+        `Fixed(policy, None)` for the grid (one row per l = 1 … H); from names, `strategies.parse`.
       episodes: episodes per strategy (per horizon for the grid).
       key: the evaluation key; every strategy sees the same episodes (same reset keys).
       observe: environment observation -> policy observation.
-      num_steps: Euler steps per sampled chunk.
       capacity: decisions per policy batch (default: see `rollout.default_capacity`).
       sharded: split environments over all devices when there are several.
       trace_envs: environments whose per-step horizons and phases are kept (adaptive strategies).
@@ -52,21 +58,25 @@ def evaluate(env, policy, params, specs: list[str], *, episodes: int, key: jax.A
 
     Returns:
       `(rows, traces, timings)`: summary rows (see `results.summarize`), traces by strategy name,
-      and wall-clock seconds per strategy (compile included).
+      and wall-clock seconds per strategy name (compile included).
     """
+    for strategy in strategies:
+        if isinstance(strategy, str):
+            raise TypeError(f"evaluate takes strategy values, got the name {strategy!r}; "
+                            "a3_jax.strategies.parse(name, policy) gives its value")
     rows, traces, timings = [], {}, {}
     fields = fields or {}
     sample_obs = None
-    for spec in specs:
-        strategy = strategy_lib.parse(spec, policy, num_steps=num_steps)
-        grid = spec == "fixed-grid"
-        num_envs = episodes * policy.horizon if grid else episodes
-        state = strategy_lib.grid_states(policy.horizon, num_envs)[0] if grid else None
-        episode_ids = np.arange(num_envs) // policy.horizon if grid else None
+    for strategy in strategies:
+        grid, h = is_grid(strategy), strategy.policy.horizon
+        num_envs = episodes * h if grid else episodes
+        state = grid_states(h, num_envs)[0] if grid else None
+        episode_ids = np.arange(num_envs) // h if grid else None
         start = time.perf_counter()
         out = _run(env, strategy, params, key, num_envs, state, episode_ids, sharded=sharded,
                    capacity=capacity, observe=observe, trace_envs=0 if grid else trace_envs)
-        timings[spec] = time.perf_counter() - start
+        name = strategy.name
+        timings[name] = time.perf_counter() - start
         latency = None
         if time_decisions:
             if sample_obs is None:
@@ -76,21 +86,22 @@ def evaluate(env, policy, params, specs: list[str], *, episodes: int, key: jax.A
         waste = {"spent": int(out.spent), "needed": int(out.needed),
                  "waste": int(out.spent) / max(int(out.needed), 1)}
         if grid:
-            horizons = np.asarray(strategy_lib.grid_states(policy.horizon, num_envs)[1])
+            horizons = np.asarray(grid_states(h, num_envs)[1])
             for l, part in results.split_by(out.stats, horizons).items():
-                rows.append(results.with_latency(results.summarize(part, f"fixed:{l}", **fields), latency))
+                fixed = Fixed(strategy.policy, l, strategy.num_steps)
+                rows.append(results.with_latency(results.summarize(part, fixed, **fields), latency))
         else:
-            rows.append({**results.with_latency(results.summarize(out.stats, strategy.name, **fields), latency),
+            rows.append({**results.with_latency(results.summarize(out.stats, strategy, **fields), latency),
                          **waste})
             if trace_envs:
-                traces[strategy.name] = {k: np.asarray(v) for k, v in out.trace._asdict().items()}
-        progress(f"{spec}: {num_envs} episodes in {timings[spec]:.1f} s (waste {waste['waste']:.2f})")
+                traces[name] = {k: np.asarray(v) for k, v in out.trace._asdict().items()}
+        progress(f"{name}: {num_envs} episodes in {timings[name]:.1f} s (waste {waste['waste']:.2f})")
     return rows, traces, timings
 
 
 def best_fixed(rows: list[dict]) -> dict | None:
     """The fixed horizon with the highest success rate (ties: fewer forward calls)."""
-    fixed = [r for r in rows if r["strategy"].startswith("fixed:")]
+    fixed = [r for r in rows if results.fixed_horizon(r) is not None]
     return max(fixed, key=lambda r: (r["success_rate"], -r["forward_calls"]), default=None)
 
 
@@ -120,7 +131,7 @@ def held_out_verdict(rows: list[dict], alpha: float = 0.05,
     outcomes.
     """
     ours = next((r for r in rows if r["strategy"] == a3), None)
-    fixed = [r for r in rows if r["strategy"].startswith("fixed:")]
+    fixed = [r for r in rows if results.fixed_horizon(r) is not None]
     if ours is None or not fixed or not ours.get("outcomes") or not all(r.get("outcomes") for r in fixed):
         return None
     chosen = max(fixed, key=lambda r: (r["outcomes"][0::2].count("1"), -r["forward_calls"]))
@@ -172,7 +183,7 @@ def default_verdict(rows: list[dict], default_horizon: int, alpha: float = 0.05,
     """A³ (the row named `a3`) against the policy's default horizon `fixed:L` fixed in advance
     (the paper's "Original"), paired on the same episodes; None if either row or outcomes are missing."""
     ours = next((r for r in rows if r["strategy"] == a3), None)
-    default = next((r for r in rows if r["strategy"] == f"fixed:{default_horizon}"), None)
+    default = next((r for r in rows if results.fixed_horizon(r) == default_horizon), None)
     if ours is None or default is None or not ours.get("outcomes") or not default.get("outcomes"):
         return None
     return _paired_verdict(ours["outcomes"], default["outcomes"], alpha)

@@ -1,5 +1,8 @@
 """The figures people look at, from a results file: the success/forward-calls trade-off, committed
-horizon over an episode with contact phases marked, and the horizon histogram."""
+horizon over an episode with contact phases marked, and the horizon histogram.
+
+Rows are told apart by their recorded strategy kind and horizon (`results.fixed_horizon`), not by
+parsing their names."""
 
 from pathlib import Path
 
@@ -13,16 +16,11 @@ import numpy as np  # noqa: E402
 from a3_jax.eval import results  # noqa: E402
 
 
-def _fixed_horizon(row: dict) -> int | None:
-    name = row["strategy"]
-    return int(name.split(":", 1)[1]) if name.startswith("fixed:") else None
-
-
 def tradeoff(rows: list[dict], path: Path, title: str = "") -> Path:
     """Success rate (± 95 % CI) against forward calls per episode: the fixed-horizon curve, labelled
     by l, and where each adaptive strategy lands (the paper's Fig. 3)."""
     fig, ax = plt.subplots(figsize=(6, 4))
-    fixed = sorted((r for r in rows if _fixed_horizon(r)), key=_fixed_horizon)
+    fixed = sorted((r for r in rows if results.fixed_horizon(r) is not None), key=results.fixed_horizon)
     if fixed:
         x = [r["forward_calls"] for r in fixed]
         y = [100 * r["success_rate"] for r in fixed]
@@ -30,10 +28,10 @@ def tradeoff(rows: list[dict], path: Path, title: str = "") -> Path:
                [100 * (r["ci95_high"] - r["success_rate"]) for r in fixed]]
         ax.errorbar(x, y, yerr=err, marker="o", color="tab:gray", capsize=2, label="fixed horizon l")
         for r, xi, yi in zip(fixed, x, y):
-            ax.annotate(str(_fixed_horizon(r)), (xi, yi), textcoords="offset points", xytext=(4, 4),
+            ax.annotate(str(results.fixed_horizon(r)), (xi, yi), textcoords="offset points", xytext=(4, 4),
                         fontsize=8, color="tab:gray")
     adaptive_colors = [c for i, c in enumerate(plt.get_cmap("tab10").colors) if i != 7]  # 7 is the grey
-    for i, r in enumerate(r for r in rows if not _fixed_horizon(r)):
+    for i, r in enumerate(r for r in rows if results.fixed_horizon(r) is None):
         color = adaptive_colors[(i + 3) % len(adaptive_colors)]  # red first, as A³ always was
         ax.errorbar([r["forward_calls"]], [100 * r["success_rate"]],
                     yerr=[[100 * (r["success_rate"] - r["ci95_low"])], [100 * (r["ci95_high"] - r["success_rate"])]],
@@ -85,7 +83,7 @@ def horizon_over_episode(trace: dict, horizon: int, path: Path, title: str = "",
 
 def horizon_histogram(rows: list[dict], path: Path, title: str = "") -> Path:
     """How often each horizon 1 … H was committed, per adaptive strategy."""
-    adaptive = [r for r in rows if not _fixed_horizon(r)]
+    adaptive = [r for r in rows if results.fixed_horizon(r) is None]
     fig, ax = plt.subplots(figsize=(6, 3.5))
     width = 0.8 / max(1, len(adaptive))
     for i, r in enumerate(adaptive):
@@ -111,7 +109,7 @@ def plot_results(path: str | Path, out_dir: str | Path | None = None) -> list[Pa
     stem, rows = path.stem, payload["rows"]
     name = payload["meta"].get("task", "")
     made = [tradeoff(rows, out / f"{stem}_tradeoff.png", f"{name}: success vs forward calls")]
-    if any(not _fixed_horizon(r) for r in rows):
+    if any(results.fixed_horizon(r) is None for r in rows):
         made.append(horizon_histogram(rows, out / f"{stem}_horizons.png", f"{name}: committed horizons"))
     for strategy, trace in payload.get("traces", {}).items():
         made.append(horizon_over_episode(trace, payload["meta"]["horizon"],

@@ -1,7 +1,11 @@
 """Evaluation results: per-strategy summaries, the printed table, versioned JSON and CSV files.
 
 A results file is JSON with `{"format": FORMAT, "meta": {...}, "rows": [...], "traces": {...}}`
-and a CSV of the rows beside it. Files are written to a temporary name and renamed, so an
+and a CSV of the rows beside it. A row names its strategy (`strategy`, the display name, e.g.
+`fixed:5` or `a3:inpainting=guided`) and records it as fields: `kind` (`"fixed"`, `"a3"`) and its
+parameters (`horizon`, `num_steps`; `config`, the non-default `A3Config` fields); code that needs
+them reads them with `kind(row)` and `fixed_horizon(row)`, which also read older files' rows (no
+such fields) from their names. Files are written to a temporary name and renamed, so an
 interrupted evaluation leaves either the complete file or none.
 """
 
@@ -17,11 +21,13 @@ from pathlib import Path
 import numpy as np
 
 from a3_jax.eval.rollout import EpisodeStats
+from a3_jax.strategies import spec
+from a3_jax.strategies.base import Strategy
 
 FORMAT = "a3_jax.results/1"
 CSV_FIELDS = ("task", "perturb", "strategy", "episodes", "success_rate", "ci95_low", "ci95_high",
               "mean_horizon", "forward_calls", "nfe_per_episode", "mean_steps",
-              "latency_ms", "inference_s_per_episode")
+              "latency_ms", "inference_s_per_episode", "kind", "horizon")
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -51,17 +57,22 @@ def mcnemar_p(a: str, b: str) -> float:
     return min(1.0, 2 * tail)
 
 
-def summarize(stats: EpisodeStats, strategy: str, **fields) -> dict:
-    """One row from per-episode stats (NumPy arrays): success ± 95 % CI, mean committed horizon
-    (over decisions), forward calls, NFE and steps per episode, the horizon histogram, and the
-    per-episode outcomes as a string of 0/1 in episode order (for paired tests, `mcnemar_p`)."""
+def summarize(stats: EpisodeStats, strategy: Strategy, **fields) -> dict:
+    """One row from per-episode stats (NumPy arrays): the strategy (its `name`, `kind` and
+    `params`), success ± 95 % CI, mean committed horizon (over decisions), forward calls, NFE and
+    steps per episode, the horizon histogram, and the per-episode outcomes as a string of 0/1 in
+    episode order (for paired tests, `mcnemar_p`)."""
+    if isinstance(strategy, str):
+        raise TypeError(f"summarize takes a strategy value, got the name {strategy!r}")
     n = int(np.size(stats.success))
     wins = int(np.sum(stats.success))
     lo, hi = wilson_interval(wins, n)
     decisions = int(np.sum(stats.decisions))
     return {
         **fields,
-        "strategy": strategy,
+        "strategy": strategy.name,
+        "kind": strategy.kind,
+        **strategy.params,
         "episodes": n,
         "success_rate": wins / max(n, 1),
         "ci95_low": lo,
@@ -73,6 +84,20 @@ def summarize(stats: EpisodeStats, strategy: str, **fields) -> dict:
         "horizon_hist": np.asarray(stats.horizon_counts).sum(0).astype(int).tolist(),
         "outcomes": "".join("1" if s else "0" for s in np.asarray(stats.success).reshape(-1)),
     }
+
+
+def kind(row: dict) -> str | None:
+    """The row's strategy kind (`"fixed"`, `"a3"`): its `kind` field, or for rows of files written
+    before rows recorded it, read from its name (`spec.describe`); None outside the grammar."""
+    return row["kind"] if "kind" in row else spec.describe(row["strategy"])["kind"]
+
+
+def fixed_horizon(row: dict) -> int | None:
+    """The fixed horizon l of a `fixed` row (its `horizon` field, or read from an older row's name);
+    None for other kinds."""
+    if kind(row) != "fixed":
+        return None
+    return row["horizon"] if "horizon" in row else spec.describe(row["strategy"])["horizon"]
 
 
 def split_by(stats: EpisodeStats, groups: np.ndarray) -> dict[int, EpisodeStats]:

@@ -4,13 +4,15 @@ from pathlib import Path
 
 import jax
 
+from a3_jax import strategies
 from a3_jax.eval import evaluate as evaluation
 from a3_jax.eval import results
 from a3_jax.eval.tasks import load_task
 
 
 def results_name(task: str, specs: list[str], perturb: str | None) -> str:
-    """A file stem naming what was run, e.g. `push_dynamic__noise-0.02__a3+fixed-grid`."""
+    """A file stem naming what was run from the strategy names as given, e.g.
+    `push_dynamic__noise-0.02__a3+fixed-grid`."""
     parts = [task] + ([perturb] if perturb else []) + ["+".join(specs)]
     return "__".join(results.file_safe(p) for p in parts)
 
@@ -58,26 +60,26 @@ def merged_meta(metas: list[dict]) -> dict:
 def evaluate_task(task: str, specs: list[str], *, episodes: int, seed: int = 0,
                   perturb: str | None = None, policy: str | None = None, capacity: int | None = None,
                   out_dir: str | Path = "a3_results", timing: bool = True, distributed: bool = False,
-                  trace_envs: int = 4, num_steps: int = 10, progress=print) -> Path:
-    """Evaluates `specs` on `task` with its bundled policy; prints the table; returns the JSON path.
+                  trace_envs: int = 4, progress=print) -> Path:
+    """Evaluates the strategies named `specs` on `task` with its bundled policy; prints the table;
+    returns the JSON path, named by `results_name(task, specs, perturb)`.
 
-    Bad task, strategy or policy names raise `ValueError` naming the valid choices before anything
-    runs; the results file is written atomically at the end (an interrupted run leaves none).
+    The names (`a3_jax.strategies.spec`: `a3`, `a3:num_steps=5`, `fixed:5`, `fixed-grid`, …) are
+    parsed here, once. Bad task, strategy or policy names raise `ValueError` naming the valid
+    choices before anything runs; the results file is written atomically at the end (an
+    interrupted run leaves none).
     """
     if distributed:
         jax.distributed.initialize()
     if episodes < 1:
         raise ValueError(f"episodes must be ≥ 1, got {episodes}")
     setup = load_task(task, policy=policy, perturb=perturb)
-    from a3_jax import strategies
-
-    for spec in specs:  # fail fast, before any compilation
-        strategies.parse(spec, setup.policy)
+    values = [strategies.parse(spec, setup.policy) for spec in specs]  # fails before any compilation
     fields = {"task": task, "perturb": perturb or ""}
     rows, traces, timings = evaluation.evaluate(
-        setup.env, setup.policy, setup.params, specs, episodes=episodes,
-        key=jax.random.key(seed), observe=setup.observe, num_steps=num_steps, capacity=capacity,
-        trace_envs=trace_envs, time_decisions=timing, fields=fields, progress=progress)
+        setup.env, setup.params, values, episodes=episodes, key=jax.random.key(seed),
+        observe=setup.observe, capacity=capacity, trace_envs=trace_envs, time_decisions=timing,
+        fields=fields, progress=progress)
     progress(results.table(rows))
     best = evaluation.best_fixed(rows)
     if best is not None:
@@ -85,7 +87,7 @@ def evaluate_task(task: str, specs: list[str], *, episodes: int, seed: int = 0,
     meta = evaluation.meta(task=task, perturb=perturb or "", policy=setup.policy_name, seed=seed,
                            episodes=episodes, horizon=setup.policy.horizon,
                            default_horizon=getattr(setup.policy, "default_horizon", None),
-                           mode_scale=getattr(setup.policy, "mode_scale", None), num_steps=num_steps,
+                           mode_scale=getattr(setup.policy, "mode_scale", None),
                            strategies=specs, wall_s=timings)
     path = Path(out_dir) / f"{results_name(task, specs, perturb)}.json"
     return results.write(path, meta, rows, traces)

@@ -1,10 +1,13 @@
-"""`a3(config)`: A³'s commitment decision as a strategy (paper defaults or the released-code options)."""
+"""`A3(policy, config)`: A³'s commitment decision as a strategy (paper defaults or the released-code options)."""
 
 import dataclasses
+from typing import Any, ClassVar
 
 import jax
 
-from a3_jax.commit import A3Config, Commitment, commit
+from a3_jax.commit import commit
+from a3_jax.commitment import Commitment
+from a3_jax.config import A3Config
 from a3_jax.policy import FlowPolicy
 
 Array = jax.Array
@@ -12,17 +15,32 @@ Array = jax.Array
 
 @dataclasses.dataclass(frozen=True)
 class A3:
-    """A³ (`a3_jax.commit`); memoryless, so its state is the empty tuple."""
+    """A³ (`a3_jax.commit`); memoryless, so its state is the empty tuple.
+
+    Attributes:
+      policy: the `FlowPolicy`.
+      config: the `A3Config`, every setting of the decision (`num_steps` included).
+      label: the display name, e.g. the spec as the user wrote it (`spec.parse` sets it); default
+        the canonical name of `config` (`spec.name`: `a3`, `a3-released`, `a3:inpainting=guided`…).
+        Not part of the value's identity (equality, hash).
+    """
 
     policy: FlowPolicy
     config: A3Config = A3Config()
-    label: str | None = None  # the name results carry, e.g. `a3:delta_scale=0.5`; default a3/a3-released
+    label: str | None = dataclasses.field(default=None, compare=False)
+
+    kind: ClassVar[str] = "a3"
 
     @property
     def name(self) -> str:
-        if self.label:
-            return self.label
-        return "a3-released" if self.config.verification == "released" else "a3"
+        from a3_jax.strategies import spec
+
+        return self.label or spec.name(self)
+
+    @property
+    def params(self) -> dict[str, Any]:
+        """What a results row records: `{"config": the fields that differ from A3Config()}`."""
+        return {"config": self.config.non_defaults()}
 
     def init(self) -> tuple:
         return ()

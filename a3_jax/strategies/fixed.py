@@ -1,15 +1,15 @@
-"""`fixed(l)`: execute the first l actions of every chunk, the standard paper baseline."""
+"""`Fixed(policy, l)`: execute the first l actions of every chunk, the standard paper baseline;
+`Fixed(policy, None)`: the fixed-horizon grid, l read per environment from its state."""
 
 import dataclasses
-from typing import NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from a3_jax import flow
-from a3_jax.commit import Commitment
+from a3_jax.commitment import Commitment, SampleInfo
 from a3_jax.policy import FlowPolicy, normalization
-from a3_jax.strategies.base import SampleInfo
+from a3_jax.sample import sample_chunks
 
 Array = jax.Array
 
@@ -21,47 +21,56 @@ class FixedState(NamedTuple):
     horizon: Array
 
 
-def sample_chunk(policy: FlowPolicy, params, obs, key: Array, num_steps: int,
-                 unroll: bool = False) -> Array:
-    """One chunk from the policy, denormalised, `(H, A)`: encode once, `num_steps` Euler steps."""
-    ctx = policy.encode(params, obs)
-    noise = jax.random.normal(key, (policy.horizon, policy.action_dim))
-    chunk = flow.sample(lambda x, t: policy.velocity(params, ctx, x, t), noise, num_steps, unroll)
-    return normalization(policy, params).denormalize(chunk)
-
-
 @dataclasses.dataclass(frozen=True)
 class Fixed:
-    """Sample one chunk, commit its first `horizon` actions (None: per-environment, from state).
+    """Sample one chunk (stage 1 with K = 1), commit its first `horizon` actions.
 
     Attributes:
       policy: the `FlowPolicy`.
-      horizon: l in 1 … H, or None to read l from each environment's `FixedState`.
+      horizon: l in 1 … H; None: the grid, l read from each environment's `FixedState` (see
+        `grid_states`; `a3_jax.eval.evaluate` runs every l = 1 … H in one rollout; with the default
+        state, l = H).
       num_steps: Euler steps per chunk.
+      label: the display name (`spec.parse` sets it to the spec as written); default the canonical
+        `fixed:L` / `fixed-grid` (`spec.name`). Not part of the value's identity.
     """
 
     policy: FlowPolicy
     horizon: int | None = None
     num_steps: int = 10
+    label: str | None = dataclasses.field(default=None, compare=False)
+
+    kind: ClassVar[str] = "fixed"
 
     def __post_init__(self):
         h = self.policy.horizon
         if self.horizon is not None and not (isinstance(self.horizon, int) and 1 <= self.horizon <= h):
             raise ValueError(f"fixed horizon must be an int in 1…{h} (the policy's H), got {self.horizon!r}")
-        if self.num_steps < 1:
-            raise ValueError(f"num_steps must be ≥ 1, got {self.num_steps}")
+        if not isinstance(self.num_steps, int) or self.num_steps < 1:
+            raise ValueError(f"num_steps must be an int ≥ 1, got {self.num_steps!r}")
 
     @property
     def name(self) -> str:
-        return "fixed" if self.horizon is None else f"fixed:{self.horizon}"
+        from a3_jax.strategies import spec
+
+        return self.label or spec.name(self)
+
+    @property
+    def params(self) -> dict[str, Any]:
+        """What a results row records: `{"horizon": l (None for the grid), "num_steps": N}`."""
+        return {"horizon": self.horizon, "num_steps": self.num_steps}
 
     def init(self) -> FixedState:
         return FixedState(jnp.int32(self.policy.horizon if self.horizon is None else self.horizon))
 
     def plan(self, params, obs, key: Array, state: FixedState) -> tuple[Commitment, FixedState]:
-        actions = sample_chunk(self.policy, params, obs, key, self.num_steps)
+        policy = self.policy
+        ctx = policy.encode(params, obs)
+        chunk = sample_chunks(lambda x, t: policy.velocity(params, ctx, x, t), key, 1, policy.horizon,
+                              policy.action_dim, self.num_steps)[0]
+        actions = normalization(policy, params).denormalize(chunk)
         horizon = state.horizon if self.horizon is None else jnp.int32(self.horizon)
-        mask = jnp.arange(self.policy.horizon) < horizon
+        mask = jnp.arange(policy.horizon) < horizon
         return Commitment(actions, horizon, mask, SampleInfo(jnp.int32(self.num_steps))), state
 
 
