@@ -8,7 +8,9 @@ runs them on an environment. Programs that batch MJX on a CPU call `set_cpu_flag
 README.md for a tour and docs/architecture.md for the layout.
 """
 
-from a3_jax.commit import A3Config, CommitInfo, Commitment, commit
+from a3_jax.commit import commit
+from a3_jax.commitment import CommitInfo, Commitment
+from a3_jax.config import A3Config
 from a3_jax.policy import FlaxPolicy, FlowPolicy, Normalization, PolicyParams, normalization
 from a3_jax.strategies import A3, Fixed, Strategy
 from a3_jax.xla_flags import set_cpu_flags
