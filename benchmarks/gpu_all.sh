@@ -44,7 +44,7 @@ ablate() {  # ablate "TASK ..." SPECS DIR: one 1000-episode, untimed ablation.py
   wait_packing
 }
 
-train_all() {  # the bundled policies, one process each, in the background; SINGLES holds the single-task pids
+train_all() {  # the bundled policies, one process each, in the background (MULTI=0: no multi-task one); SINGLES: the single-task pids
   STEPS=${STEPS:-30000} EPISODES=${EPISODES:-2000} SINGLES=""
   for task in $(python3 -c "from a3_jax import envs; print(*envs.nominal_names())" | tail -n 1); do
     timeout "$(left $((END - 20)))" python3 benchmarks/train_bundled.py --tasks "$task" --no-multi --no-progress \
@@ -52,6 +52,7 @@ train_all() {  # the bundled policies, one process each, in the background; SING
       --bundle-root "$WORK/checkpoints" > "$WORK/logs/train_$task.log" 2>&1 &
     SINGLES="$SINGLES $!"
   done
+  [ "${MULTI:-1}" = 0 ] && return
   timeout "$(left $((END - 20)))" python3 benchmarks/train_bundled.py --tasks pick_place,stack,peg_insert --no-single \
     --no-progress --episodes "$EPISODES" --steps "$STEPS" --multi-steps $((2 * STEPS)) --batch-size 512 \
     --work /tmp/a3_train/multi --bundle-root "$WORK/checkpoints" > "$WORK/logs/train_multi.log" 2>&1 &
