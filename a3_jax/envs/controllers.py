@@ -19,7 +19,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from a3_jax.envs import qpos
+from a3_jax.envs import geometry, qpos, scene
 from a3_jax.envs.base import State
 
 _MODE_SALT = 0x5EED  # folded into the episode key so expert modes are independent of the env's draws
@@ -99,6 +99,17 @@ class Grasp(NamedTuple):
     lift: float  # m, height of the object's bottom above the table before moving sideways
     place_yaw_err: jax.Array | float = 0.0  # rad, object-yaw misalignment at the place target
     place_yaw_tol: float = float("inf")  # rad, required alignment before descending
+
+
+def place_block(env, state: State, mode: Mode, qpos_adr: int, half_width: float, place: jax.Array,
+                place_xy_tol: float, lift: float) -> jax.Array:
+    """Grasps the free block at `qpos_adr` (yaw taken modulo a quarter turn), carries it to `place`
+    (its centre, m) holding the hand's yaw, sets it down and releases it: `grasp_carry_place`."""
+    pos, quat = qpos.free_body(state.data, qpos_adr)
+    obj = Grasp(pos=pos, yaw=geometry.wrap_quarter(geometry.quat_yaw(quat)), half_width=half_width,
+                grasp_z=jnp.maximum(pos[2] + mode.grasp_dz, scene.WORKSPACE_LOW[2]), place=place,
+                place_yaw=qpos.hand_yaw(state.data), place_xy_tol=place_xy_tol, lift=lift)
+    return grasp_carry_place(env, state, mode, obj, release=True)
 
 
 def grasp_carry_place(env, state: State, mode: Mode, obj: Grasp, release: bool) -> jax.Array:

@@ -32,7 +32,7 @@ from typing import ClassVar
 import jax
 import jax.numpy as jnp
 
-from a3_jax.envs import base, controllers, geometry, qpos, scene
+from a3_jax.envs import base, controllers, geometry, qpos
 
 BOX_HALF = 0.02  # m
 BOX_QPOS = 6  # qpos address of the block's free joint
@@ -103,15 +103,5 @@ class PickPlace(base.ManipulationEnv):
 
     def expert_action(self, state, mode):
         """Grasps the block, carries it over the target, puts it down and releases it."""
-        box, quat = qpos.free_body(state.data, BOX_QPOS)
-        obj = controllers.Grasp(
-            pos=box,
-            yaw=geometry.wrap_quarter(geometry.quat_yaw(quat)),
-            half_width=BOX_HALF,
-            grasp_z=jnp.maximum(box[2] + mode.grasp_dz, scene.WORKSPACE_LOW[2]),
-            place=state.info["goal"],
-            place_yaw=qpos.hand_yaw(state.data),
-            place_xy_tol=0.006,
-            lift=0.03,
-        )
-        return controllers.grasp_carry_place(self, state, mode, obj, release=True)
+        return controllers.place_block(self, state, mode, BOX_QPOS, BOX_HALF, state.info["goal"],
+                                       place_xy_tol=0.006, lift=0.03)

@@ -33,7 +33,7 @@ from typing import ClassVar
 import jax
 import jax.numpy as jnp
 
-from a3_jax.envs import base, controllers, geometry, qpos, scene
+from a3_jax.envs import base, controllers, geometry, qpos
 
 BLOCK_HALF = 0.02  # m, both blocks
 A_QPOS, A_DOF = 6, 6
@@ -118,15 +118,5 @@ class Stack(base.ManipulationEnv):
 
     def expert_action(self, state, mode):
         """Grasps block A, carries it over B, sets it down centred on B and releases it."""
-        a, quat = qpos.free_body(state.data, A_QPOS)
-        obj = controllers.Grasp(
-            pos=a,
-            yaw=geometry.wrap_quarter(geometry.quat_yaw(quat)),
-            half_width=BLOCK_HALF,
-            grasp_z=jnp.maximum(a[2] + mode.grasp_dz, scene.WORKSPACE_LOW[2]),
-            place=goal_of(state.data),
-            place_yaw=qpos.hand_yaw(state.data),
-            place_xy_tol=0.003,
-            lift=0.05,
-        )
-        return controllers.grasp_carry_place(self, state, mode, obj, release=True)
+        return controllers.place_block(self, state, mode, A_QPOS, BLOCK_HALF, goal_of(state.data),
+                                       place_xy_tol=0.003, lift=0.05)
