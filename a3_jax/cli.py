@@ -29,6 +29,61 @@ def _add_commands(sub: argparse._SubParsersAction) -> None:
     _add_train(sub)
     _add_eval(sub)
     _add_plot(sub)
+    _add_bench(sub)
+
+
+def _benchmarks_dir():
+    """`benchmarks/` of the source checkout this package runs from (an editable install)."""
+    import pathlib  # noqa: PLC0415
+
+    return pathlib.Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def benchmarks() -> dict[str, str]:
+    """The benchmark scripts by name, each with the first line of its docstring."""
+    import ast  # noqa: PLC0415
+
+    found = {}
+    for path in sorted(_benchmarks_dir().glob("*.py")):
+        doc = ast.get_docstring(ast.parse(path.read_text())) or ""
+        found[path.stem] = doc.strip().splitlines()[0] if doc.strip() else ""
+    return found
+
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="list the benchmarks, or run one",
+                       description="Without NAME, list the scripts of benchmarks/ (each writes a "
+                       "results file); with NAME, run benchmarks/NAME.py with the remaining arguments "
+                       "(`a3 bench NAME --help` shows its own). Needs a source checkout.")
+    p.add_argument("name", nargs="?", help="benchmark to run")
+    p.add_argument("args", nargs=argparse.REMAINDER, help="its arguments")
+    p.set_defaults(func=_bench)
+
+
+def _bench(args: argparse.Namespace) -> int:
+    import runpy  # noqa: PLC0415
+
+    if not _benchmarks_dir().is_dir():
+        raise SystemExit(f"a3 bench: no benchmarks/ beside the package ({_benchmarks_dir()}); "
+                         "it needs a source checkout installed with pip install -e")
+    found = benchmarks()
+    if args.name is None:
+        width = max(map(len, found), default=0)
+        for name, line in found.items():
+            print(f"{name:<{width}}  {line}")
+        return 0
+    if args.name not in found:
+        raise SystemExit(f"a3 bench: unknown benchmark {args.name!r}; valid: {', '.join(found)}")
+    script = _benchmarks_dir() / f"{args.name}.py"
+    saved = sys.argv
+    sys.argv = [str(script), *args.args]
+    try:
+        runpy.run_path(str(script), run_name="__main__")
+    except SystemExit as done:
+        return done.code if isinstance(done.code, int) else (0 if done.code is None else 1)
+    finally:
+        sys.argv = saved
+    return 0
 
 
 def _add_eval(sub: argparse._SubParsersAction) -> None:

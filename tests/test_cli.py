@@ -41,3 +41,21 @@ def test_bad_names_are_rejected_before_anything_runs(argv, match, tmp_path):
 def test_demo_runs_and_writes_results(tmp_path):
     assert cli.main(["demo", "--episodes", "4", "--out", str(tmp_path)]) == 0
     assert list(tmp_path.glob("*.json")) and list(tmp_path.glob("*_tradeoff.png"))
+
+
+def test_bench_lists_and_runs_the_benchmark_scripts(tmp_path, capsys):
+    assert cli.main(["bench"]) == 0
+    listing = capsys.readouterr().out
+    assert "main_table" in listing and "The main table: every task" in listing
+    with pytest.raises(SystemExit, match="unknown benchmark 'nosuch'; valid: .*main_table"):
+        cli.main(["bench", "nosuch"])
+    # A cheap one end to end: two identical results files agree on every episode.
+    from a3_jax.eval import results
+
+    for name in ("a", "b"):
+        results.write(tmp_path / f"{name}.json", {"episodes": 4},
+                      [{"strategy": "a3", "success_rate": 0.5, "outcomes": "1010"}], None)
+    assert cli.main(["bench", "reproducibility", str(tmp_path / "a.json"), str(tmp_path / "b.json"),
+                 "--out", str(tmp_path / "r.json")]) == 0
+    assert "differing from the first run: 0" in capsys.readouterr().out
+    assert (tmp_path / "r.json").is_file()
