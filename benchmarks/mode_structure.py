@@ -10,7 +10,7 @@ size of the dominant mode (the cluster the draft comes from), the share of decis
 sample is a singleton (then the draft is sample 0, by the tie rule: the mode stage is inert), the
 share where a singleton outscores a cluster of several samples (the draft is an outlier: the
 dispersion penalty Disp/τ of the cluster exceeds its log-mass gain), and the mean committed
-horizon. The paper gives no values for the clustering threshold ε and the temperature τ
+horizon (`a3_jax.eval.mode_structure`). The paper gives no values for the clustering threshold ε and τ
 (`A3Config.cluster_threshold`, `temperature`); this is the evidence for choosing them.
 """
 
@@ -19,44 +19,8 @@ import json
 import os
 
 import a3_jax
-import jax
-import numpy as np
-
-from a3_jax import strategies
-from a3_jax.envs import experts
-from a3_jax.eval.tasks import load_task
+from a3_jax.eval.mode_structure import along_expert
 from a3_jax.provenance import provenance
-
-
-def structure(task: str, spec: str, episodes: int, steps: int, every: int, seed: int = 0) -> dict:
-    """Cluster statistics of `spec`'s decisions along `episodes` expert rollouts of `task`."""
-    setup = load_task(task)
-    strategy = strategies.parse(spec, setup.policy)
-    if not isinstance(strategy, strategies.A3):
-        raise SystemExit(f"{spec!r} is not an A³ strategy")
-    expert = jax.jit(jax.vmap(experts.make(setup.env)))
-    step = jax.jit(jax.vmap(setup.env.step))
-    plan = jax.jit(jax.vmap(lambda obs, key: strategy.plan(setup.params, setup.observe(obs), key, ())[0]))
-    key = jax.random.key(seed)
-    states = jax.jit(jax.vmap(setup.env.reset))(jax.random.split(jax.random.fold_in(key, 0), episodes))
-    clusters, dominant, largest, horizons = [], [], [], []
-    for t in range(steps):
-        if t % every == 0:
-            decision = plan(states.obs, jax.random.split(jax.random.fold_in(key, 1 + t), episodes))
-            labels = np.asarray(decision.info.labels)
-            draft = np.asarray(decision.info.draft_index)
-            clusters += [len(set(row)) for row in labels]
-            dominant += [int(np.sum(row == row[d])) for row, d in zip(labels, draft)]
-            largest += [int(np.bincount(row).max()) for row in labels]
-            horizons += np.asarray(decision.horizon).tolist()
-        states = step(states, expert(states, jax.random.split(jax.random.fold_in(key, 10_000 + t), episodes)))
-    k = strategy.config.num_samples
-    clusters, dominant, largest = np.array(clusters), np.array(dominant), np.array(largest)
-    return {"task": task, "spec": spec, "decisions": len(dominant), "num_samples": k,
-            "mean_clusters": float(clusters.mean()), "all_singletons": float(np.mean(clusters == k)),
-            "singleton_over_cluster": float(np.mean((dominant == 1) & (largest > 1))),
-            "dominant_size_hist": np.bincount(dominant, minlength=k + 1)[1:].tolist(),
-            "mean_dominant_size": float(dominant.mean()), "mean_horizon": float(np.mean(horizons))}
 
 
 def main() -> None:
@@ -73,7 +37,7 @@ def main() -> None:
     print(f"{'task':12s} {'spec':40s} clusters  dominant  all-singleton  outlier-draft  l*")
     for task in args.tasks:
         for spec in args.specs.split(","):
-            r = structure(task, spec, args.episodes, args.steps, args.every)
+            r = along_expert(task, spec, args.episodes, args.steps, args.every)
             rows.append(r)
             print(f"{task:12s} {spec:40s} {r['mean_clusters']:8.2f}  {r['mean_dominant_size']:8.2f}  "
                   f"{r['all_singletons']:13.2f}  {r['singleton_over_cluster']:13.2f}  {r['mean_horizon']:.2f}", flush=True)
