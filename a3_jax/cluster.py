@@ -186,14 +186,9 @@ def nearest_neighbour_scale(dist: Array) -> Array:
     """
     k = dist.shape[-1]
     off = jnp.where(jnp.eye(k, dtype=bool) | ~jnp.isfinite(dist), jnp.inf, dist)
-    nearest = jnp.min(off, axis=-1).reshape(-1)
-    finite = jnp.isfinite(nearest)
-    count = jnp.sum(finite)
-    ordered = jnp.sort(jnp.where(finite, nearest, jnp.inf))
-    lo = ordered[jnp.maximum(count - 1, 0) // 2]
-    hi = ordered[jnp.maximum(count, 1) // 2]
-    median = jnp.where(count % 2 == 1, lo, 0.5 * (lo + hi))
-    return jnp.where(count >= 1, median, 1.0).astype(jnp.float32)
+    nearest = jnp.min(off, axis=-1)
+    median = jnp.nanmedian(jnp.where(jnp.isfinite(nearest), nearest, jnp.nan))
+    return jnp.where(jnp.isfinite(median), median, 1.0).astype(jnp.float32)
 
 
 def paper_medoid_cost(d: Array) -> Array:

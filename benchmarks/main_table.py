@@ -25,7 +25,7 @@ import jax
 from a3_jax import envs
 from a3_jax.eval import plots, results
 from a3_jax.eval.evaluate import best_fixed, default_verdict, held_out_verdict, verdict
-from a3_jax.eval.run import evaluate_task, results_name, results_present
+from a3_jax.eval.run import evaluate_task, results_paths, results_present
 
 SPECS = ["a3", "fixed-grid"]
 
@@ -107,9 +107,7 @@ def main() -> None:
     per_task, info = results_present(out, specs)
     if args.table_only:
         for task in per_task:
-            together = out / f"{results_name(task, specs, None)}.json"
-            for path in [together] if together.exists() else [
-                    out / f"{results_name(task, [s], None)}.json" for s in specs]:
+            for path in results_paths(out, task, specs):
                 plots.plot_results(path)
     if not per_task:
         raise SystemExit(f"no results files for {specs} under {out}")

@@ -18,22 +18,28 @@ def results_name(task: str, specs: list[str], perturb: str | None) -> str:
     return "__".join(results.file_safe(p) for p in parts)
 
 
+def results_paths(out_dir: str | Path, task: str, specs: list[str]) -> list[Path]:
+    """The results files holding `task`'s `specs`: the file of all of them together
+    (`TASK__A+B.json`) if it exists, else one file per spec (`TASK__A.json`, `TASK__B.json`, e.g. run
+    as parallel processes). They may not exist."""
+    together = Path(out_dir) / f"{results_name(task, specs, None)}.json"
+    if together.exists():
+        return [together]
+    return [Path(out_dir) / f"{results_name(task, [spec], None)}.json" for spec in specs]
+
+
 def results_present(out_dir: str | Path, specs: list[str]) -> tuple[dict[str, list[dict]], dict]:
     """The rows of every task's `specs` under `out_dir` (tasks in registry order), so a table can be
     built over several runs, and their provenance merged (`merged_meta`).
 
-    A task's rows come from its file of all `specs` together (`TASK__A+B.json`) or, failing that,
-    from one file per spec (`TASK__A.json`, `TASK__B.json`, e.g. run as parallel processes); a task
-    that lacks any of them is left out. The files' metas are returned merged, and each task's own
+    A task's rows come from its `results_paths`; a task that lacks any of them is left out. The files' metas are returned merged, and each task's own
     under `info["tasks"][task]` (its policy's `default_horizon` among them).
     """
     from a3_jax import envs
 
     per_task, metas = {}, {}
     for task in envs.names():
-        together = Path(out_dir) / f"{results_name(task, specs, None)}.json"
-        paths = [together] if together.exists() else [
-            Path(out_dir) / f"{results_name(task, [spec], None)}.json" for spec in specs]
+        paths = results_paths(out_dir, task, specs)
         if not all(path.exists() for path in paths):
             continue
         files = [results.read(path) for path in paths]

@@ -11,10 +11,14 @@ import time
 from typing import Any, Sequence
 
 import jax
+import numpy as np
 
+from a3_jax import calibrate
+from a3_jax.config import A3Config
 from a3_jax.data.dataset import Dataset, as_dataset
 from a3_jax.models.bundle import TRAINING_JSON, save_policy
 from a3_jax.models.config import preset
+from a3_jax.models.policy import make_policy
 from a3_jax.models.serialization import write_json
 from a3_jax.provenance import provenance
 from a3_jax.train.config import TrainConfig
