@@ -112,9 +112,9 @@ def test_both_harnesses_give_identical_stats():
     np.testing.assert_array_equal(jitted.stats.nfe, 4 * jitted.stats.decisions)
     np.testing.assert_array_equal(jitted.stats.horizon_sum, 2 * jitted.stats.decisions)
     host = run_host(JaxVectorEnv(env, key, 2), strategy, None, key, env.episode_length)
-    for name, a, b in zip(jitted.stats._fields, jitted.stats, host):
+    for name, a, b in zip(jitted.stats._fields, jitted.stats, host.stats):
         np.testing.assert_array_equal(np.asarray(a), b, err_msg=name)
-    row = results.summarize(host, strategy)
+    row = results.summarize(host.stats, strategy)
     assert row["strategy"] == "autohorizon:threshold=0.75:num_steps=3" and row["kind"] == "autohorizon"
     assert {k: row[k] for k in strategy.params} == {"threshold": 0.75, "step": 0, "min_horizon": 1,
                                                     "max_horizon": None, "num_steps": 3}

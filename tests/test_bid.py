@@ -136,7 +136,7 @@ def test_bid_runs_in_both_harnesses_with_the_same_decisions():
     np.testing.assert_array_equal(jitted.stats.horizon_counts[:, 1], jitted.stats.decisions)
     np.testing.assert_array_equal(jitted.stats.nfe, 2 * 3 * 2 * jitted.stats.decisions)
     host = run_host(JaxVectorEnv(env, key, 2), bid, None, key, env.episode_length)
-    for name, a, b in zip(jitted.stats._fields, jitted.stats, host):
+    for name, a, b in zip(jitted.stats._fields, jitted.stats, host.stats):
         np.testing.assert_array_equal(np.asarray(a), b, err_msg=name)
 
 

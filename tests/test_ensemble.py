@@ -69,7 +69,7 @@ def test_ensemble_queries_every_step_in_both_harnesses_with_the_same_decisions()
     np.testing.assert_array_equal(jitted.stats.horizon_counts[:, 0], jitted.stats.decisions)
     np.testing.assert_array_equal(jitted.stats.nfe, 3 * jitted.stats.decisions)
     host = run_host(JaxVectorEnv(env, key, 2), strategy, None, key, env.episode_length)
-    for name, a, b in zip(jitted.stats._fields, jitted.stats, host):
+    for name, a, b in zip(jitted.stats._fields, jitted.stats, host.stats):
         np.testing.assert_array_equal(np.asarray(a), b, err_msg=name)
 
 

@@ -1,14 +1,49 @@
-"""The host-loop runner: the same strategies and queues for environments outside JAX.
+"""The host-loop runner: the same strategies and queue rules for environments outside JAX.
 
 For a gymnasium vector environment, a CPU simulator or a real robot: the environment is stepped by
 its own API on the host, and at each step the environments whose queue ran out are gathered into one
-jitted, batched `plan` call. Batches are padded to a power of two so that at most ⌈log₂ N⌉ + 1
-shapes are ever compiled. Keys follow the jitted harness (`decision_key`), so an environment that
-behaves the same gives the same decisions in both runners, and a decision with a non-finite
-action stops its environment as a failure (`EpisodeStats.failure`) as it does there.
+jitted, batched `plan` call. Batches are padded to a power of two (or N), so at most ⌈log₂ N⌉ + 1
+shapes are ever compiled, and the jitted plan is cached per (strategy, observe): a second run with
+the same strategy compiles nothing. The queues themselves (committed actions, length, pointer) are
+kept in NumPy on the host by the rules of `a3_jax.eval.queue` (a decision exactly when the pointer
+reaches the committed length), so they compile nothing either. Keys follow the jitted harness
+(`decision_key` of environment index i and its decision count), so an environment that behaves the
+same gives the same decisions in both runners, and a decision with a non-finite action stops its
+environment as a failure (`EpisodeStats.failure`) as it does there.
+
+**Autoreset.** gymnasium ≥ 1.0 vector environments restart finished sub-environments in the mode
+`vec_env.metadata["autoreset_mode"]` (`AutoresetMode` or its string value; NEXT_STEP when absent):
+- NEXT_STEP: the terminating step's outputs are the episode's; the environment restarts on its next
+  step, whose outputs the runner ignores.
+- SAME_STEP (MetaWorld's default): the terminating step already returns the next episode's reset
+  observation and info; the episode's own info is `info["final_info"]` (rows marked by
+  `info["_final_info"]`), and success is read there.
+- DISABLED: a finished environment may not be stepped before it is reset, so the runner resets
+  those it would step with `vec_env.reset(options={"reset_mask": ended})` and ignores them.
+An episode ends at its first `terminated | truncated`; nothing after it counts, in every mode.
+
+**Active mask** (an optional extension of the vector API). A vector environment with attribute
+`supports_active = True` accepts `step(actions, active=mask)`, `mask (N,) bool`: inactive
+environments are not simulated; their observation is returned unchanged, reward 0, terminated and
+truncated False. The runner then passes `active = ~finished` (finished: ended, or stopped by a
+non-finite action), so finished episodes cost no simulation and are never reset.
+
+**Observation context.** `observe(obs_i, ctx) -> policy observation` runs inside the vmapped jit
+with `ctx = EnvContext(episode_id, seed, task_id)`, int32 scalars: episode ids and task ids from
+`run_host`'s arguments, else the vector environment's `episode_ids` / `task_ids` attributes, else
+`arange(N)` and zeros. With `seed` given, environment i is reset with seed `seed + episode_id[i]`
+(gymnasium's per-environment seed list; with the default ids that is gymnasium's own `seed + i`),
+so an episode id plays the same episode in whichever slot it runs; without `seed` the environments
+seed themselves and `ctx.seed` is −1.
+
+**Stopping.** Ctrl-C (KeyboardInterrupt) during a run stops stepping and returns what was
+reached: `HostRun.interrupted` is True and `HostRun.finished` marks the episodes that had ended;
+the statistics of the others cover their steps so far.
 """
 
-from typing import Any, Callable, Protocol
+import functools
+import time
+from typing import Any, Callable, NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -16,20 +51,89 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from a3_jax import absorbing
-from a3_jax.eval import queue as queues
 from a3_jax.eval.rollout import NONFINITE_ACTION, EpisodeStats, decision_key
 
 Array = jax.Array
 
+_COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration",
+                   "/jax/core/compile/jaxpr_to_mlir_module_duration",
+                   "/jax/core/compile/backend_compile_duration")
+"""jax.monitoring duration events of tracing, lowering and compiling a program (the last one once
+per program compiled)."""
+
 
 class VectorEnv(Protocol):
-    """The gymnasium `VectorEnv` API that the runner uses (gymnasium ≥ 1.0)."""
+    """The gymnasium `VectorEnv` API that the runner uses (gymnasium ≥ 1.0), and its extensions.
+
+    Optional attributes: `metadata["autoreset_mode"]` (default NEXT_STEP); `supports_active = True`,
+    then `step(actions, active=mask)` with `mask (N,) bool` must leave inactive environments
+    unsimulated (observation unchanged, reward 0, terminated and truncated False); `episode_ids` and
+    `task_ids`, `(N,)` ints, the defaults of `run_host`'s arguments. `reset` is called with
+    `seed` None or a list of N ints, and under DISABLED with `options={"reset_mask": (N,) bool}`.
+    """
 
     num_envs: int
 
-    def reset(self, *, seed: int | None = None) -> tuple[np.ndarray, dict]: ...
+    def reset(self, *, seed: list[int] | None = None,
+              options: dict | None = None) -> tuple[np.ndarray, dict]: ...
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, Any, np.ndarray, np.ndarray, dict]: ...
+
+
+class EnvContext(NamedTuple):
+    """What `observe` learns of its environment, int32 each: `episode_id`, `seed` (the reset seed,
+    −1 where the environment seeded itself) and `task_id`."""
+
+    episode_id: Any
+    seed: Any
+    task_id: Any
+
+
+class HostTiming(NamedTuple):
+    """Where a run's time went, in seconds, and the number of programs it compiled.
+
+    Attributes:
+      wall_s: the whole run.
+      simulator_s: inside `vec_env.reset` and `vec_env.step`.
+      policy_s: inside the batched plan calls (transfers and device sync included), compilation
+        excluded.
+      compile_s: tracing, lowering and compiling JAX programs while the run went on (jax.monitoring
+        events of this process).
+      compiles: XLA programs compiled while the run went on (0 for a repeated identical run).
+    """
+
+    wall_s: float
+    simulator_s: float
+    policy_s: float
+    compile_s: float
+    compiles: int
+
+
+class HostRun(NamedTuple):
+    """Result of `run_host`.
+
+    Attributes:
+      stats: `EpisodeStats` as NumPy arrays, `(N,)` each (`horizon_counts (N, H)`).
+      timing: `HostTiming`.
+      finished: `(N,)` bool, the episode reached its end (terminated, truncated, stopped by a
+        non-finite action, or the time limit T); False only for episodes cut short by Ctrl-C.
+      interrupted: the run was stopped by KeyboardInterrupt.
+    """
+
+    stats: EpisodeStats
+    timing: HostTiming
+    finished: np.ndarray
+    interrupted: bool
+
+    @property
+    def decisions_per_s(self) -> float:
+        """Strategy decisions per second of policy time."""
+        return float(self.stats.decisions.sum()) / max(self.timing.policy_s, 1e-12)
+
+    @property
+    def env_steps_per_s(self) -> float:
+        """Environment steps (of running episodes) per second of wall time."""
+        return float(self.stats.steps.sum()) / max(self.timing.wall_s, 1e-12)
 
 
 def default_success(info: dict, terminated: np.ndarray) -> np.ndarray:
@@ -40,85 +144,192 @@ def default_success(info: dict, terminated: np.ndarray) -> np.ndarray:
     return np.asarray(terminated, bool)
 
 
+def identity_observe(obs, ctx: EnvContext):
+    """The default `observe`: the environment's observation as it is."""
+    del ctx
+    return obs
+
+
 def _bucket(count: int, num_envs: int) -> int:
     return min(num_envs, 1 << max(0, (count - 1).bit_length()))
 
 
+def _autoreset_mode(vec_env) -> str:
+    mode = getattr(vec_env, "metadata", {}).get("autoreset_mode", "NextStep")
+    mode = getattr(mode, "value", mode)
+    if mode not in ("NextStep", "SameStep", "Disabled"):
+        raise ValueError(f"unknown autoreset_mode {mode!r}; expected NextStep, SameStep or Disabled")
+    return mode
+
+
+@functools.lru_cache(maxsize=32)
+def _compiled_plan(strategy, observe: Callable) -> Callable:
+    """The jitted batched plan of `strategy` behind `observe`, shared by every run that uses them.
+
+    `plan(params, obs, ctx, key, env_ids, decisions, state)`: `obs`, `ctx`, `state` leaves and the
+    int32 `env_ids`, `decisions` lead with the batch `(B,)`; `key` is the run's key.
+    """
+    def plan_one(params, obs, ctx, plan_root, env_id, decision, state):
+        key = decision_key(plan_root, env_id, decision)
+        return strategy.plan(params, observe(obs, ctx), key, state)
+
+    def plan(params, obs, ctx, key, env_ids, decisions, state):
+        _, plan_root = jax.random.split(key)
+        return jax.vmap(plan_one, in_axes=(None, 0, 0, None, 0, 0, 0))(
+            params, obs, ctx, plan_root, env_ids, decisions, state)
+
+    return jax.jit(plan)
+
+
+class _Clock:
+    """Seconds spent in compilation (jax.monitoring events) while it is open, and programs compiled."""
+
+    def __init__(self):
+        self.compile_s, self.compiles = 0.0, 0
+
+    def __call__(self, event: str, duration: float, **_):
+        if event in _COMPILE_EVENTS:
+            self.compile_s += duration
+            self.compiles += event == _COMPILE_EVENTS[-1]
+
+    def __enter__(self):
+        jax.monitoring.register_event_duration_secs_listener(self)
+        return self
+
+    def __exit__(self, *_):
+        jax.monitoring.unregister_event_duration_listener(self)
+
+
+def _ids(given, vec_env, name: str, default: np.ndarray) -> np.ndarray:
+    ids = given if given is not None else getattr(vec_env, name, default)
+    ids = np.asarray(ids)
+    if ids.shape != default.shape or not np.issubdtype(ids.dtype, np.integer):
+        raise ValueError(f"{name} must be {default.shape} ints, got {ids.dtype} {ids.shape}")
+    if (ids < 0).any() or (ids > np.iinfo(np.int32).max).any():
+        raise ValueError(f"{name} must lie in 0 … 2³¹−1, got {ids}")
+    return ids.astype(np.int32)
+
+
 def run_host(vec_env: VectorEnv, strategy, params, key: Array, control_steps: int, *,
-             seed: int | None = None, observe: Callable | None = None,
+             seed: int | None = None, episode_ids=None, task_ids=None,
+             observe: Callable[[Any, EnvContext], Any] = identity_observe,
              success_fn: Callable[[dict, np.ndarray], np.ndarray] = default_success,
-             progress: bool = False) -> EpisodeStats:
+             progress: bool = False) -> HostRun:
     """Runs one episode in each of the vector environment's N environments.
 
     Args:
-      vec_env: a gymnasium-style vector environment (its observations `(N, …)`, actions `(N, A)`).
-      strategy: a `Strategy`; its policy's chunks are `(H, A)`.
+      vec_env: a gymnasium-style vector environment (`VectorEnv`; observations `(N, …)`, actions
+        `(N, A)` float32).
+      strategy: a `Strategy` (hashable, as every strategy value is); its policy's chunks `(H, A)`.
       params: the policy's parameters.
       key: the run's key; split as in the jitted harness (reset half unused here: the
         environment seeds itself from `seed`).
       control_steps: T, control steps at most (the time limit).
-      seed: passed to `vec_env.reset`.
-      observe: maps one observation to the policy's observation; default identity.
-      success_fn: `(info, terminated) -> (N,) bool`.
-      progress: show a progress bar over steps.
+      seed: environment i is reset with seed `seed + episode_ids[i]`; None: unseeded.
+      episode_ids: `(N,)` ints in 0 … 2³¹−1; default `vec_env.episode_ids`, else `arange(N)`.
+      task_ids: `(N,)` ints in 0 … 2³¹−1; default `vec_env.task_ids`, else zeros.
+      observe: `(obs_i, EnvContext) -> policy observation`, traced inside the jitted plan (a
+        hashable function: the compiled plan is cached on it); default identity.
+      success_fn: `(info, terminated) -> (N,) bool`, applied to the step's info (its
+        `final_info` for the environments that ended under SAME_STEP).
+      progress: show a progress bar over steps (env-steps/s and finished episodes).
 
     Returns:
-      `EpisodeStats` as NumPy arrays. An environment's episode ends at its first
-      `terminated | truncated`; its later outputs (gymnasium autoresets) are ignored. An
-      environment whose strategy returns a non-finite action is stopped there (it is stepped with
-      zero actions from then on, its outputs ignored), its `failure` set to `NONFINITE_ACTION`.
+      `HostRun`: the `EpisodeStats`, the timing, which episodes finished and whether Ctrl-C cut the
+      run short. An environment whose strategy returns a non-finite action is stopped there, its
+      `failure` set to `NONFINITE_ACTION`.
     """
+    start = time.perf_counter()
     n, h, a = vec_env.num_envs, strategy.policy.horizon, strategy.policy.action_dim
-    _, plan_root = jax.random.split(key)
-    observe = (lambda o: o) if observe is None else observe
-    plan = jax.jit(jax.vmap(lambda p, o, k, s: strategy.plan(p, observe(o), k, s),
-                            in_axes=(None, 0, 0, 0)))
-    keys_for = jax.jit(jax.vmap(decision_key, in_axes=(None, 0, 0)))
+    mode = _autoreset_mode(vec_env)
+    masked = getattr(vec_env, "supports_active", False) is True
+    episode_ids = _ids(episode_ids, vec_env, "episode_ids", np.arange(n))
+    task_ids = _ids(task_ids, vec_env, "task_ids", np.zeros(n, int))
+    seeds = (np.full(n, -1, np.int64) if seed is None else int(seed) + episode_ids.astype(np.int64))
+    if seeds.max() > np.iinfo(np.int32).max:
+        raise ValueError(f"seed + episode_ids must fit int32, got seed {seed}")
+    ctx_all = EnvContext(episode_ids, seeds.astype(np.int32), task_ids)
+    plan = _compiled_plan(strategy, observe)
+    env_index = np.arange(n, dtype=np.int32)
     state = jax.tree_util.tree_map(lambda x: np.broadcast_to(np.asarray(x), (n,) + np.shape(x)).copy(),
                                    strategy.init())
-    queue = queues.empty(n, h, a)
-    obs, _ = vec_env.reset(seed=seed)
-    done = np.zeros(n, bool)
-    success = np.zeros(n, bool)
+    queue_actions = np.zeros((n, h, a), np.float32)  # the queue (`a3_jax.eval.queue`) in NumPy
+    queue_length, queue_pointer = np.zeros(n, np.int32), np.zeros(n, np.int32)
+    done, success, ended = np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool)
     steps, decisions, horizon_sum, nfe, failure = (np.zeros(n, np.int32) for _ in range(5))
     counts = np.zeros((n, h), np.int32)
+    simulator_s = policy_s = policy_compile_s = 0.0
+    interrupted = False
 
-    for _ in tqdm(range(control_steps), disable=not progress, desc="host rollout"):
-        if (done | (failure > 0)).all():
-            break
-        need = np.asarray(queues.needs_decision(queue, jnp.asarray(done | (failure > 0))))
-        lanes = np.flatnonzero(need)
-        if lanes.size:
-            size = _bucket(lanes.size, n)
-            padded = np.concatenate([lanes, np.full(size - lanes.size, lanes[0])])
-            commitment, new_state = plan(
-                params, jax.tree_util.tree_map(lambda x: np.asarray(x)[padded], obs),
-                keys_for(plan_root, padded.astype(np.int32), decisions[padded]),
-                jax.tree_util.tree_map(lambda x: x[padded], state))
-            commitment = jax.tree_util.tree_map(np.asarray, commitment)
-            actions = commitment.actions[: lanes.size]
-            finite = np.isfinite(actions).all(axis=(1, 2))
-            horizon = np.where(finite, commitment.horizon[: lanes.size], 0).astype(np.int32)
-            queue = queues.load(queue, jnp.asarray(lanes, jnp.int32),
-                                np.where(finite[:, None, None], actions, 0.0), jnp.asarray(horizon))
-            for leaf, new in zip(jax.tree_util.tree_leaves(state),
-                                 jax.tree_util.tree_leaves(new_state)):
-                leaf[lanes] = np.asarray(new)[: lanes.size]
-            decisions[lanes] += 1
-            nfe[lanes] += commitment.info.nfe[: lanes.size]
-            horizon_sum[lanes[finite]] += horizon[finite]
-            counts[lanes[finite], horizon[finite] - 1] += 1
-            failure[lanes[~finite]] = NONFINITE_ACTION
-        halted = done | (failure > 0)
-        active = ~halted
-        action = np.where(active[:, None], np.asarray(queues.current_action(queue)), 0.0)
-        obs, _, terminated, truncated, info = vec_env.step(action.astype(np.float32))
-        success = absorbing.latch_success(success, halted,
-                                          np.asarray(success_fn(info, np.asarray(terminated)), bool))
-        steps += active
-        queue = queues.advance(queue, jnp.asarray(active))
-        done |= np.asarray(terminated, bool) | np.asarray(truncated, bool)
-    return EpisodeStats(success, steps, decisions, horizon_sum, nfe, counts, failure)
+    with _Clock() as clock, tqdm(total=control_steps, disable=not progress, desc="host rollout",
+                                 unit="step") as bar:
+        try:
+            tick = time.perf_counter()
+            obs, _ = vec_env.reset(seed=None if seed is None else seeds.tolist())
+            simulator_s += time.perf_counter() - tick
+            for _ in range(control_steps):
+                halted = done | (failure > 0)
+                if halted.all():
+                    break
+                lanes = np.flatnonzero((queue_pointer >= queue_length) & ~halted)
+                if lanes.size:
+                    padded = np.concatenate([lanes, np.full(_bucket(lanes.size, n) - lanes.size,
+                                                            lanes[0])])
+                    tick, compiled_before = time.perf_counter(), clock.compile_s
+                    commitment, new_state = plan(
+                        params, jax.tree_util.tree_map(lambda x: np.asarray(x)[padded], obs),
+                        EnvContext(*(x[padded] for x in ctx_all)), key, env_index[padded],
+                        decisions[padded], jax.tree_util.tree_map(lambda x: x[padded], state))
+                    commitment, new_state = jax.device_get((commitment, new_state))
+                    policy_s += time.perf_counter() - tick
+                    policy_compile_s += clock.compile_s - compiled_before
+                    actions = commitment.actions[: lanes.size]
+                    finite = np.isfinite(actions).all(axis=(1, 2))
+                    horizon = np.where(finite, commitment.horizon[: lanes.size], 0).astype(np.int32)
+                    queue_actions[lanes] = np.where(finite[:, None, None], actions, 0.0)
+                    queue_length[lanes], queue_pointer[lanes] = horizon, 0
+                    for leaf, new in zip(jax.tree_util.tree_leaves(state),
+                                         jax.tree_util.tree_leaves(new_state)):
+                        leaf[lanes] = new[: lanes.size]
+                    decisions[lanes] += 1
+                    nfe[lanes] += commitment.info.nfe[: lanes.size]
+                    horizon_sum[lanes[finite]] += horizon[finite]
+                    counts[lanes[finite], horizon[finite] - 1] += 1
+                    failure[lanes[~finite]] = NONFINITE_ACTION
+                halted = done | (failure > 0)
+                active = ~halted
+                action = queue_actions[env_index, np.minimum(queue_pointer, h - 1)]
+                action = np.where(active[:, None], action, 0.0).astype(np.float32)
+                tick = time.perf_counter()
+                if masked:
+                    out = vec_env.step(action, active=active)
+                else:
+                    if mode == "Disabled" and ended.any():
+                        vec_env.reset(options={"reset_mask": ended.copy()})
+                    out = vec_env.step(action)
+                simulator_s += time.perf_counter() - tick
+                obs, _, terminated, truncated, info = out
+                ended = np.asarray(terminated, bool) | np.asarray(truncated, bool)
+                now = np.asarray(success_fn(info, np.asarray(terminated)), bool)
+                if mode == "SameStep" and "final_info" in info:
+                    final = np.asarray(success_fn(info["final_info"], np.asarray(terminated)), bool)
+                    now = np.where(np.asarray(info["_final_info"], bool), final, now)
+                success = absorbing.latch_success(success, halted, now)
+                steps += active
+                queue_pointer += active
+                done |= active & ended  # last: an episode counts as finished once all is recorded
+                if progress:
+                    bar.set_postfix(done=f"{int((done | (failure > 0)).sum())}/{n}",
+                                    env_steps_s=f"{steps.sum() / (time.perf_counter() - start):.0f}",
+                                    refresh=False)
+                    bar.update()
+            finished = np.ones(n, bool)
+        except KeyboardInterrupt:
+            interrupted, finished = True, done | (failure > 0)
+    timing = HostTiming(time.perf_counter() - start, simulator_s, policy_s - policy_compile_s,
+                        clock.compile_s, clock.compiles)
+    stats = EpisodeStats(success, steps, decisions, horizon_sum, nfe, counts, failure)
+    return HostRun(stats, timing, finished, interrupted)
 
 
 class JaxVectorEnv:
@@ -139,8 +350,8 @@ class JaxVectorEnv:
         self._step = jax.jit(jax.vmap(env.step))
         self.state = None
 
-    def reset(self, *, seed: int | None = None):
-        del seed  # episodes are seeded by the key given at construction
+    def reset(self, *, seed=None, options=None):
+        del seed, options  # episodes are seeded by the key given at construction
         self.state = self._reset()
         return np.asarray(self.state.obs), {}
 

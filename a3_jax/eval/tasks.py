@@ -13,12 +13,15 @@ from a3_jax.policy import FlowPolicy
 class TaskObserver:
     """Turns an environment observation into the action expert's `{"state", "task"}` dict.
 
-    Hashable, so the harness can take it as a static argument.
+    Hashable, so the harness can take it as a static argument. It serves both runners: the jitted
+    harness calls `observe(obs)`, the host runner `observe(obs, ctx)`; `ctx` (an `EnvContext`) is
+    not read, the task being fixed.
     """
 
     task_index: int
 
-    def __call__(self, obs: jax.Array) -> dict:
+    def __call__(self, obs: jax.Array, ctx=None) -> dict:
+        del ctx
         return models.make_obs(obs, self.task_index)
 
 
