@@ -196,7 +196,7 @@ def test_finished_environments_are_not_simulated_with_the_active_mask():
     assert [len(e.seeds) for e in vec.envs] == [1] * 4  # never reset again
 
 
-def echo_ids(obs, ctx):
+def echo_ids(obs, ctx: EnvContext):
     return jnp.stack([ctx.episode_id, ctx.seed, ctx.task_id]).astype(jnp.float32)
 
 

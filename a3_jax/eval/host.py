@@ -158,7 +158,7 @@ def _autoreset_mode(vec_env) -> str:
     mode = getattr(vec_env, "metadata", {}).get("autoreset_mode", "NextStep")
     mode = getattr(mode, "value", mode)
     if mode not in ("NextStep", "SameStep", "Disabled"):
-        raise ValueError(f"unknown autoreset_mode {mode!r}; expected NextStep, SameStep or Disabled")
+        raise ValueError(f"unknown autoreset_mode {mode!r}; expected NextStep, SameStep, Disabled")
     return mode
 
 
@@ -182,7 +182,7 @@ def _compiled_plan(strategy, observe: Callable) -> Callable:
 
 
 class _Clock:
-    """Seconds spent in compilation (jax.monitoring events) while it is open, and programs compiled."""
+    """Seconds spent compiling (jax.monitoring events) while it is open, and programs compiled."""
 
     def __init__(self):
         self.compile_s, self.compiles = 0.0, 0
@@ -251,8 +251,8 @@ def run_host(vec_env: VectorEnv, strategy, params, key: Array, control_steps: in
     ctx_all = EnvContext(episode_ids, seeds.astype(np.int32), task_ids)
     plan = _compiled_plan(strategy, observe)
     env_index = np.arange(n, dtype=np.int32)
-    state = jax.tree_util.tree_map(lambda x: np.broadcast_to(np.asarray(x), (n,) + np.shape(x)).copy(),
-                                   strategy.init())
+    state = jax.tree_util.tree_map(
+        lambda x: np.broadcast_to(np.asarray(x), (n,) + np.shape(x)).copy(), strategy.init())
     queue_actions = np.zeros((n, h, a), np.float32)  # the queue (`a3_jax.eval.queue`) in NumPy
     queue_length, queue_pointer = np.zeros(n, np.int32), np.zeros(n, np.int32)
     done, success, ended = np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool)
@@ -319,9 +319,9 @@ def run_host(vec_env: VectorEnv, strategy, params, key: Array, control_steps: in
                 queue_pointer += active
                 done |= active & ended  # last: an episode counts as finished once all is recorded
                 if progress:
+                    rate = steps.sum() / (time.perf_counter() - start)
                     bar.set_postfix(done=f"{int((done | (failure > 0)).sum())}/{n}",
-                                    env_steps_s=f"{steps.sum() / (time.perf_counter() - start):.0f}",
-                                    refresh=False)
+                                    env_steps_s=f"{rate:.0f}", refresh=False)
                     bar.update()
             finished = np.ones(n, bool)
         except KeyboardInterrupt:

@@ -1,8 +1,9 @@
 """Per-environment action queues: committed actions, committed length, pointer (DESIGN §7).
 
-Shared by the jitted harness and the host-loop runner, so both execute commitments identically:
-an environment asks for a decision exactly when its pointer reaches its committed length, and never
-executes an action beyond a commitment.
+The jitted harness's queues; the host-loop runner (`a3_jax.eval.host`) keeps the same rules in NumPy
+(tested equal on the same episodes), so both execute commitments identically: an environment asks
+for a decision exactly when its pointer reaches its committed length, and never executes an action
+beyond a commitment.
 """
 
 from typing import NamedTuple
