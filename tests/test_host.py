@@ -238,7 +238,7 @@ def test_programs_compile_once_per_bucket_and_never_again():
     assert second.timing.compiles == 0 and second.timing.compile_s == 0
     for name, a, b in zip(first.stats._fields, first.stats, second.stats):
         np.testing.assert_array_equal(a, b, err_msg=name)
-    assert 0 < first.stats.success.sum() < 24 or len(set(first.stats.steps)) > 2
+    assert len(set(first.stats.steps.tolist())) > 2  # episodes end apart: batch sizes vary
     t = second.timing
     assert 0 < t.simulator_s and 0 < t.policy_s and t.simulator_s + t.policy_s <= t.wall_s
     assert second.decisions_per_s > 0 and second.env_steps_per_s > 0
