@@ -11,7 +11,7 @@ from a3_jax import A3Config, strategies
 from a3_jax.eval.host import EnvContext, JaxVectorEnv, run_host
 from a3_jax.eval.rollout import rollout
 from toy_env import PointPolicy, PointReach
-from toy_policies import TargetPolicy
+from toy_policies import BimodalPolicy, TargetPolicy
 
 
 class GymPointReach(gym.Env):
@@ -225,6 +225,21 @@ def test_episode_ids_seeds_and_task_ids_reach_observe():
     assert seeds == [5, 6]
     with pytest.raises(ValueError, match="episode_ids"):
         run_host(make(2), strategy, None, jax.random.key(0), 2, episode_ids=[0, -1])
+
+
+def test_decisions_are_keyed_by_episode_id_not_by_slot():
+    """Keys come from each episode's id: episodes 1 and 2 run alone take the decisions they took
+    in slots 1 and 2 of a 3-environment run, and other ids take other decisions."""
+    strategy = strategies.Fixed(BimodalPolicy(horizon=2, action_dim=1, split=0.0), 1, num_steps=1)
+
+    def actions(ids):
+        vec = gym.vector.SyncVectorEnv(countdowns([(None,)] * len(ids)))
+        run_host(vec, strategy, None, jax.random.key(3), 8, episode_ids=ids)
+        return [np.concatenate(e.actions) for e in vec.envs]
+
+    first = actions([0, 1, 2])
+    np.testing.assert_array_equal(actions([1, 2]), first[1:])
+    assert not np.array_equal(actions([5, 6]), first[:2])
 
 
 def test_programs_compile_once_per_bucket_and_never_again():

@@ -7,8 +7,9 @@ shapes are ever compiled, and the jitted plan is cached per (strategy, observe):
 the same strategy compiles nothing. The queues themselves (committed actions, length, pointer) are
 kept in NumPy on the host by the rules of `a3_jax.eval.queue` (a decision exactly when the pointer
 reaches the committed length), so they compile nothing either. Keys follow the jitted harness
-(`decision_key` of environment index i and its decision count), so an environment that behaves the
-same gives the same decisions in both runners, and a decision with a non-finite action stops its
+(`decision_key` of the episode id and its decision count; the default ids are the environment
+indices i, as there), so an environment that behaves the same gives the same decisions in both
+runners, and episodes run in several batches with distinct ids get distinct keys, and a decision with a non-finite action stops its
 environment as a failure (`EpisodeStats.failure`) as it does there.
 
 **Autoreset.** gymnasium ≥ 1.0 vector environments restart finished sub-environments in the mode
@@ -166,8 +167,9 @@ def _autoreset_mode(vec_env) -> str:
 def _compiled_plan(strategy, observe: Callable) -> Callable:
     """The jitted batched plan of `strategy` behind `observe`, shared by every run that uses them.
 
-    `plan(params, obs, ctx, key, env_ids, decisions, state)`: `obs`, `ctx`, `state` leaves and the
-    int32 `env_ids`, `decisions` lead with the batch `(B,)`; `key` is the run's key.
+    `plan(params, obs, ctx, key, episode_ids, decisions, state)`: `obs`, `ctx`, `state` leaves and
+    the int32 `episode_ids` (the keys' environment index), `decisions` lead with the batch `(B,)`;
+    `key` is the run's key.
     """
     def plan_one(params, obs, ctx, plan_root, env_id, decision, state):
         key = decision_key(plan_root, env_id, decision)
@@ -278,7 +280,7 @@ def run_host(vec_env: VectorEnv, strategy, params, key: Array, control_steps: in
                     tick, compiled_before = time.perf_counter(), clock.compile_s
                     commitment, new_state = plan(
                         params, jax.tree_util.tree_map(lambda x: np.asarray(x)[padded], obs),
-                        EnvContext(*(x[padded] for x in ctx_all)), key, env_index[padded],
+                        EnvContext(*(x[padded] for x in ctx_all)), key, episode_ids[padded],
                         decisions[padded], jax.tree_util.tree_map(lambda x: x[padded], state))
                     commitment, new_state = jax.device_get((commitment, new_state))
                     policy_s += time.perf_counter() - tick
