@@ -105,14 +105,10 @@ def keys(n, seed=0):
 
 
 @dataclasses.dataclass(frozen=True)
-class NonFiniteMidway:
-    """`base`'s plans (a `toy_env.PointPolicy`), but every action `value` (NaN or ±inf) once a point
-    whose goal has x > 0 is within `radius` of it: those `PointReach` environments break mid-episode
-    (or at their first decision if they start that close), the others (goal x ≤ 0) never do."""
+class _Wrapper:
+    """A policy built on `base`: its horizon H and action dimension A are base's."""
 
     base: Any
-    radius: float = 0.6
-    value: float = float("nan")
 
     @property
     def horizon(self):
@@ -121,6 +117,16 @@ class NonFiniteMidway:
     @property
     def action_dim(self):
         return self.base.action_dim
+
+
+@dataclasses.dataclass(frozen=True)
+class NonFiniteMidway(_Wrapper):
+    """`base`'s plans (a `toy_env.PointPolicy`), but every action `value` (NaN or ±inf) once a point
+    whose goal has x > 0 is within `radius` of it: those `PointReach` environments break mid-episode
+    (or at their first decision if they start that close), the others (goal x ≤ 0) never do."""
+
+    radius: float = 0.6
+    value: float = float("nan")
 
     def encode(self, params, obs):
         broken = (obs[2] > 0) & (jnp.linalg.norm(obs[2:] - obs[:2]) < self.radius)
@@ -132,7 +138,7 @@ class NonFiniteMidway:
 
 
 @dataclasses.dataclass(frozen=True)
-class AttentivePolicy:
+class AttentivePolicy(_Wrapper):
     """`base`'s chunks, plus a hand-made action self-attention whose AutoHorizon answer is known.
 
     `attention(params, ctx, x_t, t) -> (2, H, H)`: head 0 follows the diagonal up to query k − 1,
@@ -142,17 +148,8 @@ class AttentivePolicy:
     the Euler step s reads k = collapse_at + s.
     """
 
-    base: Any
     collapse_at: int = 2
     drift: float = 0.0
-
-    @property
-    def horizon(self):
-        return self.base.horizon
-
-    @property
-    def action_dim(self):
-        return self.base.action_dim
 
     def encode(self, params, obs):
         return self.base.encode(params, obs)

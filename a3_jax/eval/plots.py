@@ -16,6 +16,16 @@ import numpy as np  # noqa: E402
 from a3_jax.eval import results  # noqa: E402
 
 
+def _save(fig, path: str | Path, dpi: int = 110) -> Path:
+    """Lays out `fig`, writes it to `path` (creating its folder), closes it; returns the path."""
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def tradeoff(rows: list[dict], path: Path, title: str = "") -> Path:
     """Success rate (± 95 % CI) against forward calls per episode: the fixed-horizon curve, labelled
     by l, and where each adaptive strategy lands (the paper's Fig. 3)."""
@@ -46,10 +56,7 @@ def tradeoff(rows: list[dict], path: Path, title: str = "") -> Path:
     ax.set_title(title or "success vs inference cost")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, dpi=120)
 
 
 def horizon_over_episode(trace: dict, horizon: int, path: Path, title: str = "", max_envs: int = 4) -> Path:
@@ -75,10 +82,7 @@ def horizon_over_episode(trace: dict, horizon: int, path: Path, title: str = "",
     axes[0, 0].legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("control step")
     fig.suptitle(title or "committed horizon over an episode", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, dpi=120)
 
 
 def horizon_histogram(rows: list[dict], path: Path, title: str = "") -> Path:
@@ -94,10 +98,7 @@ def horizon_histogram(rows: list[dict], path: Path, title: str = "") -> Path:
     ax.set_ylabel("fraction of decisions")
     ax.set_title(title or "committed horizons")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, dpi=120)
 
 
 def plot_results(path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
@@ -156,12 +157,7 @@ def diagnosis(summary: dict, title: str, path: Path) -> Path:
            title=f"modes (all singletons: {summary['modes']['all_singletons']:.2f}, "
                  f"plan switches: {summary['switches']['rate'] or 0:.2f})")
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def learning_curve(curve: dict, path: Path, title: str = "") -> Path:
@@ -197,9 +193,4 @@ def learning_curve(curve: dict, path: Path, title: str = "") -> Path:
     else:
         ax.legend(loc="lower right", fontsize=8)
     ax.set_title(title or f"{curve['task']}: {curve['episodes']} episodes per point", fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)

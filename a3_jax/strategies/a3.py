@@ -9,12 +9,13 @@ from a3_jax.commit import commit
 from a3_jax.commitment import Commitment
 from a3_jax.config import A3Config
 from a3_jax.policy import FlowPolicy
+from a3_jax.strategies.base import Named
 
 Array = jax.Array
 
 
 @dataclasses.dataclass(frozen=True)
-class A3:
+class A3(Named):
     """A³ (`a3_jax.commit`); memoryless, so its state is the empty tuple.
 
     Attributes:
@@ -30,12 +31,6 @@ class A3:
     label: str | None = dataclasses.field(default=None, compare=False)
 
     kind: ClassVar[str] = "a3"
-
-    @property
-    def name(self) -> str:
-        from a3_jax.strategies import spec
-
-        return self.label or spec.name(self)
 
     @property
     def params(self) -> dict[str, Any]:

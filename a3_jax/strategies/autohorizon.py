@@ -38,6 +38,7 @@ import jax.numpy as jnp
 from a3_jax import flow
 from a3_jax.commitment import Commitment
 from a3_jax.policy import FlowPolicy, normalization
+from a3_jax.strategies.base import Named, check_num_steps
 
 Array = jax.Array
 
@@ -110,7 +111,7 @@ def sample_reading(velocity_fn: flow.VelocityFn, noise: Array, num_steps: int, s
 
 
 @dataclasses.dataclass(frozen=True)
-class AutoHorizon:
+class AutoHorizon(Named):
     """One chunk, committed up to where the action self-attention stops advancing (see the module
     docstring for the rule).
 
@@ -148,8 +149,7 @@ class AutoHorizon:
                 and math.isfinite(self.threshold)):
             raise ValueError(f"autohorizon threshold must be a finite number, got {self.threshold!r}")
         object.__setattr__(self, "threshold", float(self.threshold))
-        if not isinstance(self.num_steps, int) or self.num_steps < 1:
-            raise ValueError(f"num_steps must be an int ≥ 1, got {self.num_steps!r}")
+        check_num_steps(self.num_steps)
         if not (isinstance(self.step, int) and 0 <= self.step < self.num_steps):
             raise ValueError(f"autohorizon step must be an int in 0…{self.num_steps - 1} (an Euler step "
                              f"of num_steps={self.num_steps}), got {self.step!r}")
@@ -160,12 +160,6 @@ class AutoHorizon:
                                                  and self.min_horizon <= self.max_horizon <= h):
             raise ValueError(f"autohorizon max_horizon must be an int in {self.min_horizon}…{h} "
                              f"(min_horizon … the policy's H) or None, got {self.max_horizon!r}")
-
-    @property
-    def name(self) -> str:
-        from a3_jax.strategies import spec
-
-        return self.label or spec.name(self)
 
     @property
     def params(self) -> dict[str, Any]:

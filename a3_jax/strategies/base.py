@@ -28,3 +28,19 @@ class Strategy(Protocol):
     def init(self) -> Any: ...
 
     def plan(self, params: Any, obs: Any, key: Array, state: Any) -> tuple[Commitment, Any]: ...
+
+
+class Named:
+    """Mixin for strategy dataclasses with a `label` field: `name` is the label, else the canonical spec."""
+
+    @property
+    def name(self) -> str:
+        from a3_jax.strategies import spec
+
+        return self.label or spec.name(self)
+
+
+def check_num_steps(num_steps: Any) -> None:
+    """Raises ValueError unless `num_steps` (Euler steps per chunk) is an int ≥ 1."""
+    if not isinstance(num_steps, int) or num_steps < 1:
+        raise ValueError(f"num_steps must be an int ≥ 1, got {num_steps!r}")

@@ -39,6 +39,7 @@ import jax.numpy as jnp
 from a3_jax.commitment import Commitment
 from a3_jax.policy import FlowPolicy, normalization
 from a3_jax.sample import sample_chunks
+from a3_jax.strategies.base import Named, check_num_steps
 
 Array = jax.Array
 
@@ -141,7 +142,7 @@ def forward_contrast(candidates: Array, negatives: Array | None) -> Array:
 
 
 @dataclasses.dataclass(frozen=True)
-class BID:
+class BID(Named):
     """Bidirectional decoding: N samples, the one most coherent with the last decision and most
     contrastive against a weak policy, its first `horizon` actions committed.
 
@@ -181,14 +182,7 @@ class BID:
         if not (isinstance(self.decay, (int, float)) and 0 < self.decay <= 1):
             raise ValueError(f"BID decay must be in (0, 1], got {self.decay!r}")
         object.__setattr__(self, "decay", float(self.decay))
-        if not isinstance(self.num_steps, int) or self.num_steps < 1:
-            raise ValueError(f"num_steps must be an int ≥ 1, got {self.num_steps!r}")
-
-    @property
-    def name(self) -> str:
-        from a3_jax.strategies import spec
-
-        return self.label or spec.name(self)
+        check_num_steps(self.num_steps)
 
     @property
     def weak_name(self) -> str:

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 from a3_jax.commitment import Commitment, SampleInfo
 from a3_jax.policy import FlowPolicy, normalization
 from a3_jax.sample import sample_chunks
+from a3_jax.strategies.base import Named, check_num_steps
 
 Array = jax.Array
 
@@ -55,7 +56,7 @@ def ensembled_action(chunks: Array, filled: Array, m: float) -> Array:
 
 
 @dataclasses.dataclass(frozen=True)
-class TemporalEnsemble:
+class TemporalEnsemble(Named):
     """ACT's temporal ensembling: a fresh chunk every step, the mean of all predictions executed.
 
     Attributes:
@@ -82,14 +83,7 @@ class TemporalEnsemble:
         if not (isinstance(self.m, (int, float)) and math.isfinite(self.m)):
             raise ValueError(f"ensemble m must be a finite number, got {self.m!r}")
         object.__setattr__(self, "m", float(self.m))
-        if not isinstance(self.num_steps, int) or self.num_steps < 1:
-            raise ValueError(f"num_steps must be an int ≥ 1, got {self.num_steps!r}")
-
-    @property
-    def name(self) -> str:
-        from a3_jax.strategies import spec
-
-        return self.label or spec.name(self)
+        check_num_steps(self.num_steps)
 
     @property
     def params(self) -> dict[str, Any]:

@@ -10,6 +10,7 @@ import jax.numpy as jnp
 from a3_jax.commitment import Commitment, SampleInfo
 from a3_jax.policy import FlowPolicy, normalization
 from a3_jax.sample import sample_chunks
+from a3_jax.strategies.base import Named, check_num_steps
 
 Array = jax.Array
 
@@ -22,7 +23,7 @@ class FixedState(NamedTuple):
 
 
 @dataclasses.dataclass(frozen=True)
-class Fixed:
+class Fixed(Named):
     """Sample one chunk (stage 1 with K = 1), commit its first `horizon` actions.
 
     Attributes:
@@ -46,14 +47,7 @@ class Fixed:
         h = self.policy.horizon
         if self.horizon is not None and not (isinstance(self.horizon, int) and 1 <= self.horizon <= h):
             raise ValueError(f"fixed horizon must be an int in 1…{h} (the policy's H), got {self.horizon!r}")
-        if not isinstance(self.num_steps, int) or self.num_steps < 1:
-            raise ValueError(f"num_steps must be an int ≥ 1, got {self.num_steps!r}")
-
-    @property
-    def name(self) -> str:
-        from a3_jax.strategies import spec
-
-        return self.label or spec.name(self)
+        check_num_steps(self.num_steps)
 
     @property
     def params(self) -> dict[str, Any]:
