@@ -6,6 +6,7 @@ else (a bug) keeps its traceback.
 """
 
 import argparse
+import os
 import pathlib
 import sys
 
@@ -188,16 +189,45 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="a3_results", help="directory for the results files")
     p.add_argument("--no-timing", action="store_true", help="skip the per-decision latency measurement")
     p.add_argument("--distributed", action="store_true", help="call jax.distributed.initialize() first")
+    p.add_argument("--block-episodes", type=_positive, default=None,
+                   help="episodes per unit of work, each kept on disk as it finishes (default: a strategy's all)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_eval)
+
+
+def _progress_options(args: argparse.Namespace) -> dict:
+    """An evaluation's progress at the terminal: a bar over episodes, with the per-strategy lines
+    printed through it; with --no-progress, the lines only."""
+    from tqdm.auto import tqdm
+
+    bar = not args.no_progress
+    return {"progress_bar": bar, "progress": tqdm.write if bar else print}
+
+
+INTERRUPTED_STATUS = 130  # 128 + SIGINT, as shells report it
+
+
+def _interrupted() -> None:
+    """Ctrl-C during an evaluation: one line, then exit at once. The finished units are on disk
+    already; `os._exit`, not `sys.exit`, because interpreter shutdown waits for the compiled
+    rollout still in flight (seconds to minutes)."""
+    sys.stdout.flush()
+    print("a3: interrupted; the finished strategies are kept in RESULTS.partial/ beside the results "
+          "file, and the same command resumes from them", file=sys.stderr, flush=True)
+    os._exit(INTERRUPTED_STATUS)
 
 
 def _eval(args: argparse.Namespace) -> int:
     from a3_jax.eval import run
 
-    paths = run.evaluate_tasks(args.task.split(","), args.strategy.split(","), episodes=args.episodes,
-                               seed=args.seed, perturb=args.perturb, policy=args.policy,
-                               capacity=args.capacity, out_dir=args.out, timing=not args.no_timing,
-                               distributed=args.distributed)
+    try:
+        paths = run.evaluate_tasks(args.task.split(","), args.strategy.split(","), episodes=args.episodes,
+                                   seed=args.seed, perturb=args.perturb, policy=args.policy,
+                                   capacity=args.capacity, out_dir=args.out, timing=not args.no_timing,
+                                   distributed=args.distributed, block_episodes=args.block_episodes,
+                                   **_progress_options(args))
+    except KeyboardInterrupt:
+        _interrupted()
     for path in paths:
         print(f"wrote {path} and {path.with_suffix('.csv')}")
     return 0
@@ -231,6 +261,7 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--analytic", action="store_true",
                    help="instead: A³ on an analytic policy whose answer is known (no simulator)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_demo)
 
 
@@ -241,7 +272,11 @@ def _demo(args: argparse.Namespace) -> int:
         print(demo.analytic(seed=args.seed))
         return 0
     episodes = args.episodes if args.episodes is not None else (1000 if args.gpu else 24)
-    for path in demo.suite(args.task, episodes=episodes, out=args.out, seed=args.seed):
+    try:
+        paths = demo.suite(args.task, episodes=episodes, out=args.out, seed=args.seed, **_progress_options(args))
+    except KeyboardInterrupt:
+        _interrupted()
+    for path in paths:
         print(f"wrote {path}")
     return 0
 

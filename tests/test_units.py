@@ -172,3 +172,51 @@ def test_a_killed_run_resumes_to_the_results_of_an_uninterrupted_one(tmp_path):
         assert _comparable(path) == expected, f"trial {trial}: killed after {left[-1]} units"
         assert not store.exists()
     assert any(0 < n < UNITS for n in left), left  # some trial resumed from a partial run
+
+
+# ------------------------------------------------------------------------------------- Ctrl-C
+INTERRUPT_DRIVER = """
+import pathlib, sys
+sys.path[:0] = [{root!r}, {tests!r}]
+from a3_jax import cli, strategies
+from a3_jax.eval import run
+from a3_jax.eval.tasks import TaskSetup
+from toy_env import PointPolicy, PointReach
+env, policy = PointReach(episode_length=20000), PointPolicy(horizon=4, stall=True)
+values = [strategies.parse(name, policy) for name in ("fixed:4", "a3:num_samples=4:num_steps=4")]
+try:
+    run.evaluate_setup(TaskSetup(env, policy, None, None, "toy"), values, pathlib.Path(sys.argv[1]),
+                       episodes=32, timing=False, trace_envs=0, fields={{"task": "point"}},
+                       settings={{"policy": "toy"}}, progress_bar=True)
+except KeyboardInterrupt:
+    cli._interrupted()
+"""
+
+
+def test_ctrl_c_stops_at_once_and_keeps_the_finished_strategies(tmp_path):
+    """SIGINT while the second strategy (a long A³ rollout) runs: the process exits within 3 s with
+    status 130 and one `a3: interrupted` line, the first strategy's unit stays on disk (sealed),
+    and there is neither a results file nor any other file in the store. (Exiting by `sys.exit`
+    instead of `cli._interrupted` fails the 3 s bound here: shutdown waits for the rollout.)"""
+    driver = tmp_path / "driver.py"
+    driver.write_text(INTERRUPT_DRIVER.format(root=str(ROOT), tests=str(ROOT / "tests")))
+    path = tmp_path / "r.json"
+    store = units.partial_dir(path)
+    process = subprocess.Popen([sys.executable, str(driver), str(path)],
+                               env={**os.environ, "JAX_PLATFORMS": "cpu"},
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    while process.poll() is None and not list(store.glob("unit-000-*.json")):
+        time.sleep(0.05)
+    time.sleep(5)  # into the second strategy's compilation or rollout
+    assert process.poll() is None, process.stderr.read().decode()[-2000:]
+    process.send_signal(signal.SIGINT)
+    sent = time.perf_counter()
+    _, err = process.communicate(timeout=60)
+    assert time.perf_counter() - sent < 3.0
+    assert process.returncode == 130
+    lines = [line for line in err.decode().splitlines() if line.startswith("a3: ")]  # not the bar
+    assert len(lines) == 1 and lines[0].startswith("a3: interrupted")
+    assert not path.exists()
+    kept = sorted(p.name for p in store.iterdir())
+    assert kept[0] == units.SETTINGS and len(kept) == 2 and kept[1].startswith("unit-000-")
+    integrity.check_seal(json.loads((store / kept[1]).read_text()), store / kept[1])

@@ -36,8 +36,9 @@ class AgreeUpTo:
 
 
 def suite(task: str = "pick_place", episodes: int = 24, out: str = "a3_results/demo", seed: int = 0,
-          progress=print) -> list:
-    """Evaluates A³ and the fixed grid on `task` (`episodes` each), prints the table, draws plots.
+          progress=print, progress_bar: bool = False) -> list:
+    """Evaluates A³ and the fixed grid on `task` (`episodes` each), prints the table, draws plots
+    (`progress_bar`: as `a3_jax.eval.evaluate`'s).
 
     Returns the paths written: the results JSON and CSV, then the PNGs.
     """
@@ -45,7 +46,7 @@ def suite(task: str = "pick_place", episodes: int = 24, out: str = "a3_results/d
     from a3_jax.eval.run import evaluate_task
 
     path = evaluate_task(task, ["a3", "fixed-grid"], episodes=episodes, seed=seed, out_dir=out,
-                         progress=progress)
+                         progress=progress, progress_bar=progress_bar)
     return [path, path.with_suffix(".csv"), *plots.plot_results(path)]
 
 

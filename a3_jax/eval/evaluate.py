@@ -13,6 +13,7 @@ traces are identical to an uninterrupted run's. Blocks play the same episodes wi
 environment ids as one rollout would (randomness is a function of the ids), so the per-episode
 results do not depend on `block_episodes`; only `spent`/`needed` (the capacity is per block) and
 what is traced (the first block's first `trace_envs` environments) do.
+
 """
 
 import time
@@ -20,6 +21,7 @@ from typing import Any, Callable, Sequence
 
 import jax
 import numpy as np
+from tqdm.auto import tqdm
 
 from a3_jax import provenance
 from a3_jax.eval import results
@@ -74,7 +76,8 @@ def evaluate(env, params, strategies: Sequence[Strategy], *, episodes: int, key:
              observe: Callable | None = None, capacity: int | None = None, sharded: bool = True,
              trace_envs: int = 4, time_decisions: bool = True, fields: dict | None = None,
              block_episodes: int | None = None, resume_dir=None, settings: dict | None = None,
-             progress: Callable[[str], Any] = print) -> tuple[list[dict], dict, dict]:
+             progress: Callable[[str], Any] = print,
+             progress_bar: bool = False) -> tuple[list[dict], dict, dict]:
     """Evaluates each strategy on `episodes` episodes, the same episodes for all.
 
     Args:
@@ -96,6 +99,7 @@ def evaluate(env, params, strategies: Sequence[Strategy], *, episodes: int, key:
       settings: the caller's settings the units also depend on (task, policy identity, …), checked
         with `run_settings` against those the directory was started with.
       progress: called with a line of text as each strategy finishes.
+      progress_bar: a tqdm bar over the episodes of every strategy (advanced per unit).
 
     Returns:
       `(rows, traces, timings)`: summary rows (see `results.summarize`), traces by strategy name,
@@ -122,56 +126,62 @@ def evaluate(env, params, strategies: Sequence[Strategy], *, episodes: int, key:
                            block_episodes=block_episodes)
         store = UnitStore.open(resume_dir, {**(settings or {}), **own})
     sample_obs = None
-    for index, strategy in enumerate(strategies):
-        grid, h, name = is_grid(strategy), strategy.policy.horizon, strategy.name
-        per = h if grid else 1  # environments per episode
-        parts, resumed = [], 0
-        for block, (first, stop) in enumerate(ranges):
-            unit = None if store is None else store.load(index, name, block)
-            if unit is not None:
+    total = episodes * sum(s.policy.horizon if is_grid(s) else 1 for s in strategies)
+    with tqdm(total=total, unit="episode", disable=not progress_bar, desc="evaluate") as bar:
+        for index, strategy in enumerate(strategies):
+            grid, h, name = is_grid(strategy), strategy.policy.horizon, strategy.name
+            per = h if grid else 1  # environments per episode
+            parts, resumed = [], 0
+            bar.set_description(name)
+            for block, (first, stop) in enumerate(ranges):
+                unit = None if store is None else store.load(index, name, block)
+                if unit is not None:
+                    parts.append(unit)
+                    resumed += 1
+                    bar.update((stop - first) * per)
+                    continue
+                num_envs = (stop - first) * per
+                env_ids = first * per + np.arange(num_envs, dtype=np.int32)
+                state = grid_states(h, num_envs)[0] if grid else None  # blocks start at multiples of H
+                start = time.perf_counter()
+                out = _run(env, strategy, params, key, num_envs, state, env_ids // per, env_ids,
+                           sharded=sharded, capacity=capacity, observe=observe,
+                           trace_envs=0 if grid or block else trace_envs)
+                wall = time.perf_counter() - start
+                latency = None
+                if time_decisions and block == len(ranges) - 1:
+                    if sample_obs is None:
+                        first_obs = env.reset(jax.random.key(0)).obs
+                        sample_obs = first_obs if observe is None else observe(first_obs)
+                    latency = decision_latency(strategy, params, sample_obs, jax.random.key(1))
+                traced = trace_envs and not grid and block == 0
+                unit = Unit(out.stats, out.trace if traced else None, int(out.spent), int(out.needed),
+                            wall, latency)
+                if store is not None:
+                    store.save(index, name, block, unit)
                 parts.append(unit)
-                resumed += 1
-                continue
-            num_envs = (stop - first) * per
-            env_ids = first * per + np.arange(num_envs, dtype=np.int32)
-            state = grid_states(h, num_envs)[0] if grid else None  # blocks start at multiples of H
-            start = time.perf_counter()
-            out = _run(env, strategy, params, key, num_envs, state, env_ids // per, env_ids,
-                       sharded=sharded, capacity=capacity, observe=observe,
-                       trace_envs=0 if grid or block else trace_envs)
-            wall = time.perf_counter() - start
-            latency = None
-            if time_decisions and block == len(ranges) - 1:
-                if sample_obs is None:
-                    first_obs = env.reset(jax.random.key(0)).obs
-                    sample_obs = first_obs if observe is None else observe(first_obs)
-                latency = decision_latency(strategy, params, sample_obs, jax.random.key(1))
-            traced = trace_envs and not grid and block == 0
-            unit = Unit(out.stats, out.trace if traced else None, int(out.spent), int(out.needed),
-                        wall, latency)
-            if store is not None:
-                store.save(index, name, block, unit)
-            parts.append(unit)
-        stats = EpisodeStats(*(np.concatenate([np.asarray(getattr(u.stats, f)) for u in parts])
-                               for f in EpisodeStats._fields))
-        timings[name] = sum(u.wall_s for u in parts)
-        latency = parts[-1].latency_s
-        spent, needed = sum(u.spent for u in parts), sum(u.needed for u in parts)
-        waste = {"spent": spent, "needed": needed, "waste": spent / max(needed, 1)}
-        if grid:
-            horizons = np.asarray(grid_states(h, episodes * h)[1])
-            for l, part in results.split_by(stats, horizons).items():
-                fixed = Fixed(strategy.policy, l, strategy.num_steps)
-                rows.append(results.with_latency(results.summarize(part, fixed, **fields), latency))
-        else:
-            rows.append({**results.with_latency(results.summarize(stats, strategy, **fields), latency),
-                         **waste})
-            if trace_envs:
-                traces[name] = {k: np.asarray(v) for k, v in parts[0].trace._asdict().items()}
-        stopped = int(np.count_nonzero(stats.failure))
-        progress(f"{name}: {episodes * per} episodes in {timings[name]:.1f} s (waste {waste['waste']:.2f})"
-                 + (f"; {resumed} of {len(ranges)} blocks resumed" if resumed else "")
-                 + (f"; {stopped} stopped: the policy emitted non-finite actions" if stopped else ""))
+                bar.update(num_envs)
+            stats = EpisodeStats(*(np.concatenate([np.asarray(getattr(u.stats, f)) for u in parts])
+                                   for f in EpisodeStats._fields))
+            timings[name] = sum(u.wall_s for u in parts)
+            latency = parts[-1].latency_s
+            spent, needed = sum(u.spent for u in parts), sum(u.needed for u in parts)
+            waste = {"spent": spent, "needed": needed, "waste": spent / max(needed, 1)}
+            if grid:
+                horizons = np.asarray(grid_states(h, episodes * h)[1])
+                for l, part in results.split_by(stats, horizons).items():
+                    fixed = Fixed(strategy.policy, l, strategy.num_steps)
+                    rows.append(results.with_latency(results.summarize(part, fixed, **fields), latency))
+            else:
+                rows.append({**results.with_latency(results.summarize(stats, strategy, **fields), latency),
+                             **waste})
+                if trace_envs:
+                    traces[name] = {k: np.asarray(v) for k, v in parts[0].trace._asdict().items()}
+            stopped = int(np.count_nonzero(stats.failure))
+            progress(f"{name}: {episodes * per} episodes in {timings[name]:.1f} s "
+                     f"(waste {waste['waste']:.2f})"
+                     + (f"; {resumed} of {len(ranges)} blocks resumed" if resumed else "")
+                     + (f"; {stopped} stopped: the policy emitted non-finite actions" if stopped else ""))
     return rows, traces, timings
 
 

@@ -107,7 +107,8 @@ def evaluate_tasks(tasks: list[str], specs: list[str], *, policy: str | None = N
 def evaluate_task(task: str, specs: list[str], *, episodes: int, seed: int = 0,
                   perturb: str | None = None, policy: str | None = None, capacity: int | None = None,
                   out_dir: str | Path = "a3_results", timing: bool = True, distributed: bool = False,
-                  trace_envs: int = 4, block_episodes: int | None = None, progress=print) -> Path:
+                  trace_envs: int = 4, block_episodes: int | None = None, progress=print,
+                  progress_bar: bool = False) -> Path:
     """Evaluates the strategies named `specs` on `task` with its bundled policy; prints the table;
     returns the JSON path, named by `results_name(task, specs, perturb)`.
 
@@ -133,18 +134,20 @@ def evaluate_task(task: str, specs: list[str], *, episodes: int, seed: int = 0,
     return evaluate_setup(setup, values, path, episodes=episodes, seed=seed, capacity=capacity,
                           timing=timing, trace_envs=trace_envs, block_episodes=block_episodes,
                           fields={"task": task, "perturb": perturb or ""},
-                          settings={"seed": seed, **policy_identity}, progress=progress)
+                          settings={"seed": seed, **policy_identity}, progress=progress,
+                          progress_bar=progress_bar)
 
 
 def evaluate_setup(setup: TaskSetup, values: list, path: str | Path, *, episodes: int, seed: int = 0,
                    capacity: int | None = None, timing: bool = True, trace_envs: int = 4,
                    block_episodes: int | None = None, fields: dict | None = None,
-                   settings: dict | None = None, progress=print) -> Path:
+                   settings: dict | None = None, progress=print,
+                   progress_bar: bool = False) -> Path:
     """`evaluate_task` once the task is loaded and the strategies parsed: every strategy value on
     `setup`'s environment and policy, resumable from `units.partial_dir(path)`; prints the table,
     writes the results file `path` (and its CSV) atomically, deletes the finished units; returns
     `path`. `settings` (e.g. the policy's identity) join `evaluate`'s own in what a resumed run
-    must match.
+    must match. `progress_bar`: as `evaluate`'s.
     """
     fields = fields or {}
     path = Path(path)
@@ -153,7 +156,7 @@ def evaluate_setup(setup: TaskSetup, values: list, path: str | Path, *, episodes
         setup.env, setup.params, values, episodes=episodes, key=jax.random.key(seed),
         observe=setup.observe, capacity=capacity, trace_envs=trace_envs, time_decisions=timing,
         fields=fields, block_episodes=block_episodes, resume_dir=partial, settings=settings,
-        progress=progress)
+        progress=progress, progress_bar=progress_bar)
     progress(results.table(rows))
     best = evaluation.best_fixed(rows)
     if best is not None:
