@@ -3,12 +3,19 @@
 A mistake in what was given (a flag, a name, a value, a file) ends in one line on stderr,
 `a3: error: …`, and exit status 2; `a3 --debug COMMAND …` shows the traceback instead. Anything
 else (a bug) keeps its traceback.
+
+The commands that compile (demo, collect, train, eval) keep their compiled programs in JAX's
+persistent cache (`a3_jax.compile_cache`: `$A3_JAX_CACHE`, else `~/.cache/a3_jax/jax`), so a rerun
+skips most of its start-up; `a3 --no-compile-cache COMMAND …` turns it off. Nothing heavy is
+imported before a command runs, so `a3 --help` is quick.
 """
 
 import argparse
 import pathlib
 import sys
 
+from a3_jax import compile_cache
+from a3_jax.task_names import NAMES as TASK_NAMES
 from a3_jax.xla_flags import set_cpu_flags
 
 PACKAGE = pathlib.Path(__file__).resolve().parent
@@ -169,8 +176,8 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
                        "policy; print the table and write a versioned JSON and CSV (one pair per "
                        "task).")
     p.add_argument("--task", required=True,
-                   help="task name, or comma-separated names evaluated one after the other (see "
-                        "a3_jax.envs.names())")
+                   help="task name, or comma-separated names evaluated one after the other: "
+                        f"{', '.join(TASK_NAMES)}")
     p.add_argument("--strategy", default="a3,fixed-grid",
                    help="comma-separated strategy names: a3, a3-paper, a3-released, a3:FIELD=VALUE[:...] "
                         "(any A3Config option, e.g. a3:num_steps=5), fixed:L, fixed-grid, each fixed one "
@@ -188,7 +195,7 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="a3_results", help="directory for the results files")
     p.add_argument("--no-timing", action="store_true", help="skip the per-decision latency measurement")
     p.add_argument("--distributed", action="store_true", help="call jax.distributed.initialize() first")
-    p.set_defaults(func=_eval)
+    p.set_defaults(func=_eval, compiles=True)
 
 
 def _eval(args: argparse.Namespace) -> int:
@@ -231,7 +238,7 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--analytic", action="store_true",
                    help="instead: A³ on an analytic policy whose answer is known (no simulator)")
-    p.set_defaults(func=_demo)
+    p.set_defaults(func=_demo, compiles=True)
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -264,7 +271,7 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--batch-size", type=_positive, help="training batch size (default: the preset's)")
     p.add_argument("--horizon", type=_positive, help="chunk length H (default: the preset's, 10)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (collection, training)")
-    p.set_defaults(func=_train)
+    p.set_defaults(func=_train, compiles=True)
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -289,22 +296,12 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _task_names() -> tuple[str, ...] | None:
-    """The suite's task names; None without MuJoCo (`a3 collect` then fails in envs, naming the extra)."""
-    try:
-        from a3_jax.envs import names  # noqa: PLC0415
-    except ImportError:
-        return None
-    return names()
-
-
 def _add_collect(sub: argparse._SubParsersAction) -> None:
-    tasks = _task_names()
     p = sub.add_parser("collect", help="collect scripted-expert demonstrations into a dataset directory",
                        description="Runs a task's scripted expert batched and writes DIR/episodes.npz and "
                                    "DIR/meta.json (format: docs/data.md). Reproducible from --seed.")
-    p.add_argument("--task", required=True, choices=tasks, metavar="NAME",
-                   help=f"one of: {', '.join(tasks)}" if tasks else "task name (needs MuJoCo)")
+    p.add_argument("--task", required=True, choices=TASK_NAMES, metavar="NAME",
+                   help=f"one of: {', '.join(TASK_NAMES)}")
     p.add_argument("--episodes", type=_positive, required=True, help="number of episodes")
     p.add_argument("--out", required=True, metavar="DIR", help="dataset directory to create")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")
@@ -313,21 +310,27 @@ def _add_collect(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--perturb", default="", help="observation perturbation spec, e.g. noise:0.01 (default none)")
     p.add_argument("--overwrite", action="store_true", help="replace DIR if it exists")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_collect)
+    p.set_defaults(func=_collect, compiles=True)
 
 
 DEBUG_HELP = "on an error, show the traceback instead of one line"
+NO_CACHE_HELP = "do not keep compiled programs in the persistent compilation cache (demo, collect, train, eval)"
 
 
 def parser() -> argparse.ArgumentParser:
-    """The `a3` parser: every subcommand, and `--debug` before or after the subcommand's name."""
+    """The `a3` parser: every subcommand, and `--debug`, `--no-compile-cache` before or after the
+    subcommand's name."""
     main_parser = _Parser(prog="a3", description=__doc__,
                           formatter_class=argparse.RawDescriptionHelpFormatter)
     main_parser.add_argument("--debug", action="store_true", help=DEBUG_HELP)
+    main_parser.add_argument("--no-compile-cache", action="store_true", help=NO_CACHE_HELP)
+    main_parser.set_defaults(compiles=False)  # the commands that compile set it
     sub = main_parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_commands(sub)
     for command in sub.choices.values():  # SUPPRESS: an absent flag leaves the global one alone
         command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=DEBUG_HELP)
+        command.add_argument("--no-compile-cache", action="store_true", default=argparse.SUPPRESS,
+                             help=NO_CACHE_HELP)
     return main_parser
 
 
@@ -339,6 +342,8 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as error:
         print(error_line(error), file=sys.stderr)
         return USAGE_STATUS
+    if args.compiles and not args.no_compile_cache:
+        compile_cache.enable()
     try:
         return args.func(args)
     except Exception as error:

@@ -14,8 +14,7 @@ XLA_FLAGS"), so setting it there would break every program.
 
 import importlib.metadata
 import os
-
-from jax._src import xla_bridge  # private, but the one place JAX says whether its backends exist
+import sys
 
 CPU_FLAGS = (
     "--xla_cpu_use_fusion_emitters=false",
@@ -40,6 +39,12 @@ def needs_cpu_flags(jaxlib_version: str | None = None) -> bool:
     return jaxlib_version.split(".")[:2] == ["0", "10"]
 
 
+def _backends_exist() -> bool:
+    """Whether JAX has created its backends; False without importing JAX when it is not loaded."""
+    xla_bridge = sys.modules.get("jax._src.xla_bridge")  # private, but the one place JAX says so
+    return xla_bridge is not None and xla_bridge.backends_are_initialized()
+
+
 def set_cpu_flags() -> None:
     """Adds `CPU_FLAGS` to `os.environ['XLA_FLAGS']` on jaxlib 0.10, keeping flags already there.
 
@@ -55,7 +60,7 @@ def set_cpu_flags() -> None:
     flags = with_cpu_flags(current)
     if flags == current.strip():
         return
-    if xla_bridge.backends_are_initialized():
+    if _backends_exist():
         raise RuntimeError("a3_jax.set_cpu_flags() must run before JAX creates its backends (before the "
                            "first array or jax.devices()); call it first thing, or set XLA_FLAGS="
                            f"{' '.join(CPU_FLAGS)!r} in the environment")

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from a3_jax import envs
+from a3_jax import envs, task_names
 from a3_jax.envs import play, qpos, scene
 from a3_jax.envs.reach import Reach
 
@@ -33,6 +33,11 @@ def test_registry_lists_every_task_and_variant():
     assert set(NOMINAL) == {"reach", "push", "pick_place", "stack", "peg_insert"}
     assert set(DYNAMIC) == {n + "_dynamic" for n in NOMINAL if n != "reach"}
     assert ALL[: len(NOMINAL)] == NOMINAL
+
+
+def test_light_task_list_is_the_registry():
+    """`a3_jax.task_names` (what `a3 --help` lists without importing MuJoCo) names every task, in order."""
+    assert (task_names.NAMES, task_names.NOMINAL) == (ALL, NOMINAL)
 
 
 def test_unknown_name_lists_valid_names():
