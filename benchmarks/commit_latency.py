@@ -4,12 +4,16 @@ For each (H, K): the median wall time of (a) one plain sample (encode + `num_ste
 batch 1, the fixed-horizon baseline's call), (b) the K-sample stage alone, (c) the whole A³
 decision, and (d) the clustering stage alone on states of the same shape. Verification is then
 roughly (c) − (b) − (d). The policy is the reference transformer action expert with random weights
-(`--preset large` is a realistic action-expert size). Results go to a JSON file with the device.
+(`--preset large` is a realistic action-expert size), or a bundled policy with its trained weights
+and its own H (`--policy pick_place`, `a3 demo`'s default; `--dtype bfloat16` computes in bf16
+from the same weights). Results go to a JSON file with the device.
 
     python benchmarks/commit_latency.py --out benchmarks/results/commit_latency.json
+    python benchmarks/commit_latency.py --policy pick_place --samples 8 --repeats 100 --unroll 0,1
 """
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -37,11 +41,26 @@ def median_time(fn, args_for, repeats: int) -> float:
     return float(np.median(times))
 
 
-def measure(preset: str, horizon: int, k: int, num_steps: int, verify_steps: int, repeats: int,
-            unroll: bool, action_dim: int = 7, obs_dim: int = 32) -> dict:
+def bundled(name: str, dtype: str | None) -> tuple:
+    """(policy, params, ModelConfig) of the bundled policy `name`, computing in `dtype` if given."""
+    policy, params = models.load(name)
+    config = models.ModelConfig.from_dict(models.info(name)["model"])
+    if dtype is not None and dtype != config.dtype:
+        config = dataclasses.replace(config, dtype=dtype)
+        policy = dataclasses.replace(models.make_policy(config), mode_scale=policy.mode_scale,
+                                     default_horizon=policy.default_horizon)
+    return policy, params, config
+
+
+def random_weights(preset: str, horizon: int, action_dim: int = 7, obs_dim: int = 32) -> tuple:
+    """(policy, params, ModelConfig) of the reference action expert `preset` with random weights."""
     config = models.preset(preset, horizon=horizon, action_dim=action_dim, obs_dim=obs_dim, num_tasks=1)
-    policy = models.make_policy(config)
-    params = models.init_params(config, jax.random.key(0))
+    return models.make_policy(config), models.init_params(config, jax.random.key(0)), config
+
+
+def measure(policy, params, config, k: int, num_steps: int, verify_steps: int, repeats: int,
+            unroll: bool) -> dict:
+    horizon, action_dim, obs_dim = config.horizon, config.action_dim, config.obs_dim
     a3 = A3Config(num_samples=k, num_steps=num_steps, verify_steps=verify_steps, unroll=unroll)
     keys = jax.random.split(jax.random.key(1), repeats + 2)
     obs = [models.make_obs(jax.random.normal(kk, (obs_dim,))) for kk in keys]
@@ -65,7 +84,7 @@ def measure(preset: str, horizon: int, k: int, num_steps: int, verify_steps: int
     t_commit = median_time(decide, lambda i: (obs[i], keys[i]), repeats)
     t_cluster = median_time(consensus, lambda i: (states[i],), repeats)
     return {
-        "preset": preset, "unroll": unroll, "horizon": horizon, "num_samples": k, "num_steps": num_steps,
+        "dtype": config.dtype, "unroll": unroll, "horizon": horizon, "num_samples": k, "num_steps": num_steps,
         "verify_steps": verify_steps, "parameters": models.num_parameters(params),
         "plain_ms": 1e3 * t_plain, "k_samples_ms": 1e3 * t_k, "commit_ms": 1e3 * t_commit,
         "cluster_ms": 1e3 * t_cluster,
@@ -80,7 +99,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="benchmarks/results/commit_latency.json")
     parser.add_argument("--preset", default=None, help="model preset (default: large on GPU, small on CPU)")
-    parser.add_argument("--horizons", default="5,10,20")
+    parser.add_argument("--policy", default=None,
+                        help="a bundled policy (or policy directory) instead: its weights and its own H")
+    parser.add_argument("--dtype", default=None, help="with --policy: computation dtype (default: the policy's)")
+    parser.add_argument("--horizons", default="5,10,20", help="chunk lengths H (not with --policy)")
     parser.add_argument("--samples", default="4,8,16")
     parser.add_argument("--num-steps", type=int, default=10)
     parser.add_argument("--verify-steps", type=int, default=5)
@@ -89,16 +111,23 @@ def main() -> None:
     args = parser.parse_args()
     device = jax.devices()[0]
     preset = args.preset or ("small" if device.platform == "cpu" else "large")
+    if args.policy:
+        loaded = [bundled(args.policy, args.dtype)]
+    else:
+        loaded = [random_weights(preset, h) for h in map(int, args.horizons.split(","))]
     rows = []
     for unroll in (bool(int(u)) for u in args.unroll.split(",")):
-        for h in map(int, args.horizons.split(",")):
+        for policy, params, config in loaded:
+            h = config.horizon
             for k in map(int, args.samples.split(",")):
-                row = measure(preset, h, k, args.num_steps, args.verify_steps, args.repeats, unroll)
+                row = measure(policy, params, config, k, args.num_steps, args.verify_steps, args.repeats,
+                              unroll)
+                row["model"] = args.policy or preset
                 rows.append(row)
                 print(f"unroll={int(unroll)} H={h:>2} K={k:>2}: plain {row['plain_ms']:7.2f} ms  "
                       f"K-sample {row['k_samples_ms']:7.2f}  cluster {row['cluster_ms']:6.2f}  "
                       f"commit {row['commit_ms']:7.2f}  ratio {row['ratio']:.2f}", flush=True)
-    meta = provenance(preset=preset)
+    meta = provenance(preset=args.policy or preset)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
