@@ -56,11 +56,13 @@ def help_wall(source: Path, argv: list[str], repeats: int) -> dict:
 
 
 def import_time(source: Path) -> float:
-    """Seconds `python -X importtime` gives for importing `a3_jax.cli` (cumulative, its own line)."""
+    """Seconds `python -X importtime` gives for `import a3_jax.cli`: the cumulative times of its
+    two top-level entries, the package root and the module (everything they loaded included)."""
     out = subprocess.run([sys.executable, "-X", "importtime", "-c", "import a3_jax.cli"],
-                         env=environment(source), capture_output=True, text=True, check=True)
-    line = next(l for l in out.stderr.splitlines() if l.rstrip().endswith("| a3_jax.cli"))
-    return int(line.split("|")[1]) / 1e6
+                         env=environment(source), capture_output=True, text=True, check=True,
+                         cwd=tempfile.gettempdir())
+    rows = [l.split("|") for l in out.stderr.splitlines() if l.startswith("import time:") and "|" in l]
+    return sum(int(cumulative) for _, cumulative, name in rows if name.strip() in ("a3_jax", "a3_jax.cli")) / 1e6
 
 
 def eval_run(source: Path, argv: list[str], cache: Path | None) -> dict:
