@@ -85,7 +85,7 @@ def measure(policy, params, config, k: int, num_steps: int, verify_steps: int, r
     t_cluster = median_time(consensus, lambda i: (states[i],), repeats)
     return {
         "dtype": config.dtype, "unroll": unroll, "horizon": horizon, "num_samples": k, "num_steps": num_steps,
-        "verify_steps": verify_steps, "parameters": models.num_parameters(params),
+        "verify_steps": verify_steps, "repeats": repeats, "parameters": models.num_parameters(params),
         "plain_ms": 1e3 * t_plain, "k_samples_ms": 1e3 * t_k, "commit_ms": 1e3 * t_commit,
         "cluster_ms": 1e3 * t_cluster,
         "verify_ms_estimate": 1e3 * max(0.0, t_commit - t_k - t_cluster),

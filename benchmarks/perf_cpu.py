@@ -1,0 +1,88 @@
+"""The CPU performance report: start-up (`startup.py`'s file) and `commit` latency (`cpu_latency.sh`'s
+files) gathered into one Markdown page and one JSON file, against the targets (`a3 --help` ≤ 1 s,
+first `a3 eval` result ≤ 30 s, `commit` of the bundled policy ≤ 20 ms on a 2-core CPU).
+
+    python benchmarks/startup.py --source before=/tmp/a3_before --source after=.
+    bash benchmarks/cpu_latency.sh
+    python benchmarks/perf_cpu.py
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+TARGETS = {"help_s": 1.0, "first_result_s": 30.0, "commit_ms": 20.0}
+
+
+def startup_table(startup: dict) -> list[str]:
+    lines = ["| tree | import a3_jax.cli (s) | `a3 --help` (s) | `a3 eval --help` (s) | eval | first result (s) "
+             "| exit (s) | programs compiled | XLA compile (s) | cache hits | load |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for row in startup["rows"]:
+        for kind in ("eval_cold", "eval_warm"):
+            if kind not in row:
+                continue
+            r = row[kind]
+            lines.append(f"| {row['source']} | {row['import_a3_jax_cli_s']:.2f} | {row['help_s']['median_s']:.2f} "
+                         f"| {row['eval_help_s']['median_s']:.2f} | {kind.removeprefix('eval_')} "
+                         f"| {r['first_result_s']:.1f} | {r['wall_s']:.1f} | {r['programs']} | {r['compile_s']:.1f} "
+                         f"| {r['cache_hits']} | {r['load_before']:.1f}–{r['load_after']:.1f} |")
+    return lines
+
+
+def latency_rows(directory: Path) -> list[dict]:
+    rows = []
+    for path in sorted(directory.glob("*.json")):
+        for row in json.loads(path.read_text())["rows"]:
+            rows.append({"setting": path.stem, **row})
+    return rows
+
+
+def latency_table(rows: list[dict]) -> list[str]:
+    lines = ["| setting | loops | dtype | H | K | plain sample (ms) | K samples (ms) | clustering (ms) | commit (ms) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        lines.append(f"| {r['setting']} | {'unrolled' if r['unroll'] else 'lax.scan'} | {r['dtype']} | {r['horizon']} "
+                     f"| {r['num_samples']} | {r['plain_ms']:.2f} | {r['k_samples_ms']:.2f} | {r['cluster_ms']:.2f} "
+                     f"| {r['commit_ms']:.2f} |")
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--startup", default="benchmarks/results/startup_cpu.json")
+    parser.add_argument("--latency", default="benchmarks/results/perf_cpu_latency")
+    parser.add_argument("--out", default="benchmarks/results/perf_cpu")
+    args = parser.parse_args()
+    startup = json.loads(Path(args.startup).read_text())
+    latency = latency_rows(Path(args.latency))
+    after = next(r for r in startup["rows"] if r["source"] == "after")
+    best = min(latency, key=lambda r: r["commit_ms"])
+    summary = {
+        "help_s": after["help_s"]["median_s"],
+        "first_result_s": {"cold": after["eval_cold"]["first_result_s"],
+                           "warm": after["eval_warm"]["first_result_s"]},
+        "commit_ms": {"default": min(r["commit_ms"] for r in latency if r["setting"] == "default"),
+                      "best": best["commit_ms"], "best_setting": best["setting"],
+                      "best_unroll": best["unroll"]},
+    }
+    meta = startup["meta"]
+    md = [f"# CPU start-up and latency ({meta['machine']}; jax {meta['jax']}, {meta['date']})", "",
+          f"Targets: `a3 --help` ≤ {TARGETS['help_s']:g} s, first `a3 eval` result ≤ {TARGETS['first_result_s']:g} s, "
+          f"`commit` of the bundled policy ≤ {TARGETS['commit_ms']:g} ms.", "",
+          f"## Start-up (`benchmarks/startup.py`, `a3 eval {meta['eval']}`)", "",
+          *startup_table(startup), "",
+          "## `commit` latency (`benchmarks/cpu_latency.sh`: `commit_latency.py --policy`, batch 1, median of "
+          f"{latency[0]['repeats']} calls after 2 warm-up calls; {latency[0]['num_steps']} sampling and "
+          f"{latency[0]['verify_steps']} verification steps)", "",
+          *latency_table(latency), "",
+          "## Summary", "", "```", json.dumps(summary, indent=1), "```", ""]
+    out = Path(args.out)
+    out.with_suffix(".md").write_text("\n".join(md))
+    out.with_suffix(".json").write_text(json.dumps({"meta": meta, "summary": summary, "targets": TARGETS,
+                                                    "startup": startup["rows"], "latency": latency}, indent=1))
+    print(f"wrote {out.with_suffix('.md')} and {out.with_suffix('.json')}")
+
+
+if __name__ == "__main__":
+    main()
