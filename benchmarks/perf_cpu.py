@@ -14,6 +14,15 @@ from pathlib import Path
 TARGETS = {"help_s": 1.0, "first_result_s": 30.0, "commit_ms": 20.0}
 
 
+def help_table(rows: list[dict], meta: dict) -> list[str]:
+    lines = [f"| tree | import a3_jax.cli (s) | `a3 --help` (s) | `a3 eval --help` (s) | date |",
+             "| --- | --- | --- | --- | --- |"]
+    for row in rows:
+        lines.append(f"| {row['source']} | {row['import_a3_jax_cli_s']:.2f} | {row['help_s']['median_s']:.2f} "
+                     f"| {row['eval_help_s']['median_s']:.2f} | {meta['date']} |")
+    return lines
+
+
 def startup_table(startup: dict) -> list[str]:
     lines = ["| tree | import a3_jax.cli (s) | `a3 --help` (s) | `a3 eval --help` (s) | eval | first result (s) "
              "| exit (s) | programs compiled | XLA compile (s) | cache hits | load |",
@@ -51,15 +60,20 @@ def latency_table(rows: list[dict]) -> list[str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--startup", default="benchmarks/results/startup_cpu.json")
+    parser.add_argument("--help-times", default="benchmarks/results/startup_help_cpu.json",
+                        help="startup.py --eval '' file: the help timed again on its own")
     parser.add_argument("--latency", default="benchmarks/results/perf_cpu_latency")
     parser.add_argument("--out", default="benchmarks/results/perf_cpu")
+    parser.add_argument("--notes", default=None, help="a Markdown file of remarks, appended to the page")
     args = parser.parse_args()
     startup = json.loads(Path(args.startup).read_text())
     latency = latency_rows(Path(args.latency))
+    help_only = json.loads(Path(args.help_times).read_text())
     after = next(r for r in startup["rows"] if r["source"] == "after")
     best = min(latency, key=lambda r: r["commit_ms"])
     summary = {
-        "help_s": after["help_s"]["median_s"],
+        "help_s": {"with_evals": after["help_s"]["median_s"],
+                   "alone": next(r for r in help_only["rows"] if r["source"] == "after")["help_s"]["median_s"]},
         "first_result_s": {"cold": after["eval_cold"]["first_result_s"],
                            "warm": after["eval_warm"]["first_result_s"]},
         "commit_ms": {"default": min(r["commit_ms"] for r in latency if r["setting"] == "default"),
@@ -72,15 +86,19 @@ def main() -> None:
           f"`commit` of the bundled policy ≤ {TARGETS['commit_ms']:g} ms.", "",
           f"## Start-up (`benchmarks/startup.py`, `a3 eval {meta['eval']}`)", "",
           *startup_table(startup), "",
+          f"The help again, on its own (`startup.py --eval ''`; 1-minute load at its end {help_only['meta'].get('load', '?')}):", "",
+          *help_table(help_only["rows"], help_only["meta"]), "",
           "## `commit` latency (`benchmarks/cpu_latency.sh`: `commit_latency.py --policy`, batch 1, median of "
           f"{latency[0]['repeats']} calls after 2 warm-up calls; {latency[0]['num_steps']} sampling and "
           f"{latency[0]['verify_steps']} verification steps)", "",
           *latency_table(latency), "",
           "## Summary", "", "```", json.dumps(summary, indent=1), "```", ""]
+    if args.notes:
+        md += [Path(args.notes).read_text()]
     out = Path(args.out)
     out.with_suffix(".md").write_text("\n".join(md))
     out.with_suffix(".json").write_text(json.dumps({"meta": meta, "summary": summary, "targets": TARGETS,
-                                                    "startup": startup["rows"], "latency": latency}, indent=1))
+                                                    "startup": startup["rows"], "help": help_only, "latency": latency}, indent=1))
     print(f"wrote {out.with_suffix('.md')} and {out.with_suffix('.json')}")
 
 

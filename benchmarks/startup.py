@@ -100,6 +100,8 @@ def measure(label: str, source: Path, argv: list[str], repeats: int) -> dict:
            "eval_help_s": help_wall(source, ["eval", "--help"], repeats)}
     print(f"{label}: import {row['import_a3_jax_cli_s']:.2f} s, --help {row['help_s']['median_s']:.2f} s, "
           f"eval --help {row['eval_help_s']['median_s']:.2f} s", flush=True)
+    if not argv:
+        return row
     if has_cache_flag(source):
         with tempfile.TemporaryDirectory(prefix="a3_startup_cache_") as cache:
             row["eval_cold"] = eval_run(source, argv, Path(cache))
@@ -128,13 +130,14 @@ def main() -> None:
     parser.add_argument("--source", action="append", required=True, metavar="LABEL=DIR",
                         help="a source tree holding a3_jax/ (repeatable)")
     parser.add_argument("--eval", default="--task pick_place --episodes 2",
-                        help="arguments of the timed `a3 eval` (its --out goes to a temporary directory)")
+                        help="arguments of the timed `a3 eval` (its --out goes to a temporary directory); "
+                             "empty: time the help only")
     parser.add_argument("--repeats", type=int, default=5, help="runs of each --help")
     parser.add_argument("--out", default="benchmarks/results/startup_cpu.json")
     args = parser.parse_args()
     rows = []
     with tempfile.TemporaryDirectory(prefix="a3_startup_out_") as out_dir:
-        argv = [*args.eval.split(), "--out", out_dir]
+        argv = [*args.eval.split(), "--out", out_dir] if args.eval else []
         for spec in args.source:
             label, _, directory = spec.partition("=")
             rows.append(measure(label, Path(directory).resolve(), argv, args.repeats))
@@ -143,7 +146,7 @@ def main() -> None:
     meta = {"machine": f"{os.cpu_count()}-core CPU, "
                        f"{os.sysconf('SC_PAGE_SIZE') * os.sysconf('SC_PHYS_PAGES') / 2**30:.0f} GiB, {cpu_model()}",
             "jax": jax.__version__, "python": sys.version.split()[0], "eval": args.eval,
-            "date": time.strftime("%Y-%m-%d %H:%M")}
+            "date": time.strftime("%Y-%m-%d %H:%M"), "load": round(load(), 1)}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
