@@ -84,18 +84,57 @@ def error_line(error: BaseException) -> str:
 
 
 def _collect(args: argparse.Namespace) -> int:
+    from a3_jax.metaworld.tasks import MT10_NAME, PREFIX  # noqa: PLC0415  (numpy only)
+
+    if args.task == MT10_NAME or args.task.startswith(PREFIX):
+        return _collect_metaworld(args)
+    if args.workers is not None or args.envs is not None or args.post_success_steps is not None:
+        raise UsageError("a3 collect: --workers, --envs and --post-success-steps are for MetaWorld "
+                         "tasks (metaworld/NAME, mt10)")
     from a3_jax import data, envs  # noqa: PLC0415  (keep `a3 --help` fast)
     from a3_jax.envs import experts, perturb  # noqa: PLC0415
 
+    noise = 0.0 if args.noise is None else args.noise
     env = envs.make(args.task)
-    expert = experts.make(env, noise=args.noise)
+    expert = experts.make(env, noise=noise)
     if args.perturb:
         env = perturb.wrap(env, args.perturb)
-    extra = {"expert_noise": args.noise, "perturb": args.perturb or "none"}
+    extra = {"expert_noise": noise, "perturb": args.perturb or "none"}
     ds = data.collect(env, expert, args.episodes, args.seed, out=args.out, chunk_size=args.chunk_size,
                       progress=not args.no_progress, overwrite=args.overwrite, extra_meta=extra)
     print(f"{args.out}: {ds.num_episodes} episodes, {ds.obs.shape[0]} steps, "
           f"expert success {ds.meta['expert_success_rate']:.3f}")
+    return 0
+
+
+METAWORLD_INSTALL = ("MetaWorld is not installed here; it lives in a virtual environment of its own "
+                     "(docs/metaworld.md): python -m venv .venv-metaworld && "
+                     ".venv-metaworld/bin/pip install -e '.[metaworld]'")
+
+
+def _collect_metaworld(args: argparse.Namespace) -> int:
+    """`a3 collect --task metaworld/NAME|mt10`: successful noisy scripted-policy episodes, one dataset
+    per task (mt10: `OUT/<name>/`)."""
+    from a3_jax import metaworld as mw  # noqa: PLC0415
+
+    if args.perturb:
+        raise UsageError("a3 collect: --perturb is for the MJX suite's tasks, not MetaWorld's")
+    names = mw.expand(args.task)
+    noise = mw.DEFAULT_NOISE if args.noise is None else args.noise
+    post = mw.POST_SUCCESS_STEPS if args.post_success_steps is None else args.post_success_steps
+    for name in names:
+        out = pathlib.Path(args.out) / name if len(names) > 1 or args.task == mw.MT10_NAME else args.out
+        try:
+            ds = mw.collect_demos(name, args.episodes, args.seed, out, noise=noise,
+                                  post_success_steps=post, num_envs=args.envs or 8,
+                                  num_workers=args.workers or 1, progress=not args.no_progress,
+                                  overwrite=args.overwrite)
+        except ModuleNotFoundError as error:
+            if error.name != "metaworld":
+                raise
+            raise UsageError(METAWORLD_INSTALL) from None
+        print(f"{out}: {ds.num_episodes} successful episodes, {ds.obs.shape[0]} steps, "
+              f"expert success {ds.meta['expert_success_rate']:.3f}")
     return 0
 
 
@@ -298,19 +337,41 @@ def _task_names() -> tuple[str, ...] | None:
     return names()
 
 
+def _collect_task(suite: tuple[str, ...] | None):
+    """argparse type of `a3 collect --task`: a suite task, `metaworld/NAME` or `mt10`."""
+
+    from a3_jax.metaworld.tasks import MT10_NAME, PREFIX  # noqa: PLC0415  (numpy only)
+
+    def task(text: str) -> str:
+        if text == MT10_NAME or text.startswith(PREFIX) or suite is None or text in suite:
+            return text
+        raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose from {', '.join(suite)}, "
+                                         "metaworld/NAME, mt10)")
+
+    return task
+
+
 def _add_collect(sub: argparse._SubParsersAction) -> None:
     tasks = _task_names()
     p = sub.add_parser("collect", help="collect scripted-expert demonstrations into a dataset directory",
                        description="Runs a task's scripted expert batched and writes DIR/episodes.npz and "
-                                   "DIR/meta.json (format: docs/data.md). Reproducible from --seed.")
-    p.add_argument("--task", required=True, choices=tasks, metavar="NAME",
-                   help=f"one of: {', '.join(tasks)}" if tasks else "task name (needs MuJoCo)")
+                                   "DIR/meta.json (format: docs/data.md). Reproducible from --seed. "
+                                   "MetaWorld tasks (metaworld/NAME, or mt10 for its ten into DIR/NAME/; "
+                                   "docs/metaworld.md) keep only successful episodes, --episodes of them.")
+    p.add_argument("--task", required=True, type=_collect_task(tasks), metavar="NAME",
+                   help=(f"one of: {', '.join(tasks)}" if tasks else "task name (needs MuJoCo)")
+                   + "; or metaworld/NAME (e.g. metaworld/reach-v3), or mt10")
     p.add_argument("--episodes", type=_positive, required=True, help="number of episodes")
     p.add_argument("--out", required=True, metavar="DIR", help="dataset directory to create")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")
     p.add_argument("--chunk-size", type=_positive, default=256, help="episodes per compiled batch (default 256)")
-    p.add_argument("--noise", type=_non_negative, default=0.0, help="expert action noise std, action units (default 0)")
+    p.add_argument("--noise", type=_non_negative, default=None,
+                   help="expert action noise std, action units (default 0; MetaWorld: 0.1 on the xyz deltas)")
     p.add_argument("--perturb", default="", help="observation perturbation spec, e.g. noise:0.01 (default none)")
+    p.add_argument("--workers", type=_positive, default=None, help="MetaWorld: worker processes (default 1)")
+    p.add_argument("--envs", type=_positive, default=None, help="MetaWorld: environments stepped together (default 8)")
+    p.add_argument("--post-success-steps", type=int, default=None,
+                   help="MetaWorld: steps kept after an episode's first success (default 10)")
     p.add_argument("--overwrite", action="store_true", help="replace DIR if it exists")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_collect)

@@ -3,8 +3,8 @@
 The expert is MetaWorld's own scripted policy for the task (`metaworld.policies.ENV_POLICY_MAP`).
 Its xyz deltas get Gaussian noise of std `noise` action units (`DEFAULT_NOISE` = 0.1, i.e. 1 mm of
 commanded end-effector motion per step against the policies' typical ~1 cm), then the action is
-clipped to [-1, 1]; the gripper effort gets none (MetaWorld's grasps hinge on it). The stored action
-is the one executed. An episode is stored from its reset up to and including the step
+clipped to [-1, 1] and rounded to float32; the gripper effort gets none (MetaWorld's grasps hinge on
+it). The stored action is the one executed, bit for bit (observations are stored rounded to float32). An episode is stored from its reset up to and including the step
 `post_success_steps` after its first success (`POST_SUCCESS_STEPS` = 10: the policy sees that a
 finished task means holding still), or to the time limit; only successful episodes are kept.
 
@@ -38,7 +38,8 @@ def noise_rng(task: str, seed: int, episode_id: int) -> np.random.Generator:
 
 def collect_demos(task: str, num_episodes: int, seed: int = 0, out=None, *,
                   noise: float = DEFAULT_NOISE, post_success_steps: int = POST_SUCCESS_STEPS,
-                  num_envs: int = 8, num_workers: int = 1, max_attempts: int | None = None,
+                  num_envs: int = 8, num_workers: int = 1, max_episode_steps: int | None = None,
+                  max_attempts: int | None = None,
                   progress: bool = True, overwrite: bool = False) -> Dataset:
     """`num_episodes` successful noisy scripted-policy episodes of `task` (see the module doc).
 
@@ -50,6 +51,7 @@ def collect_demos(task: str, num_episodes: int, seed: int = 0, out=None, *,
       noise: std of the xyz-delta noise, action units (≥ 0).
       post_success_steps: steps stored after the first success (≥ 0).
       num_envs, num_workers: environments stepped together, and their worker processes.
+      max_episode_steps: time limit (default MetaWorld's 500).
       max_attempts: episodes tried at most (default 4 · E + num_envs); fewer than E successes in
         them is an error.
       progress: show a progress bar over successful episodes.
@@ -75,7 +77,7 @@ def collect_demos(task: str, num_episodes: int, seed: int = 0, out=None, *,
     experts = [ENV_POLICY_MAP[name]() for _ in range(num_envs)]
     finished: dict[int, tuple[bool, np.ndarray, np.ndarray]] = {}
     with MetaWorldVectorEnv([name], np.zeros(num_envs, np.int64), num_workers=num_workers,
-                            seed=seed) as env, \
+                            seed=seed, max_episode_steps=max_episode_steps) as env, \
             tqdm(total=num_episodes, desc=f"collect metaworld/{name}", unit="ep",
                  disable=not progress) as bar:
         obs, _ = env.reset(episode_ids=np.arange(num_envs))
@@ -85,11 +87,11 @@ def collect_demos(task: str, num_episodes: int, seed: int = 0, out=None, *,
         trace_obs, trace_act = [[] for _ in range(num_envs)], [[] for _ in range(num_envs)]
         first_success = np.full(num_envs, -1)
         while running.any():
-            actions = np.zeros((num_envs, 4))
+            actions = np.zeros((num_envs, 4), np.float32)  # executed as stored
             for i in np.flatnonzero(running):
                 actions[i] = np.clip(experts[i].get_action(obs[i]) + scale * rngs[i].normal(size=4), -1, 1)
                 trace_obs[i].append(obs[i].astype(np.float32))
-                trace_act[i].append(actions[i].astype(np.float32))
+                trace_act[i].append(actions[i].copy())
             obs, _, _, truncated, info = env.step(actions, active=running)
             step = np.array([len(t) for t in trace_act]) - 1
             first_success = np.where(running & info["success"] & (first_success < 0), step, first_success)

@@ -152,7 +152,7 @@ class MetaWorldVectorEnv:
         for w, part in enumerate(self._slices):
             local = np.flatnonzero(mask[part])
             if local.size:
-                self._conns[w].send(("reset", local, np.array([goals[i][0] for i in part[local]]),
+                self._send(w, ("reset", local, np.array([goals[i][0] for i in part[local]]),
                                      np.array([goals[i][1] for i in part[local]])))
                 asked.append((w, part[local]))
         for w, envs in asked:
@@ -184,7 +184,7 @@ class MetaWorldVectorEnv:
             raise ValueError(f"active must be ({self.num_envs},) bool, got shape {active.shape}")
         stepped = active & self._running
         for w, part in enumerate(self._slices):
-            self._conns[w].send(("step", actions[part], stepped[part]))
+            self._send(w, ("step", actions[part], stepped[part]))
         reward = np.zeros(self.num_envs)
         for w, part in enumerate(self._slices):
             obs, reward[part], success = self._receive(w)
@@ -196,18 +196,33 @@ class MetaWorldVectorEnv:
         self._running &= ~(terminated | truncated)
         return self._obs.copy(), reward, terminated, truncated, {"success": self._success.copy()}
 
+    def _send(self, worker: int, message: tuple) -> None:
+        try:
+            self._conns[worker].send(message)
+        except OSError:
+            self._died(worker)
+
+    def _died(self, worker: int) -> None:
+        proc = self._procs[worker]
+        proc.poll()
+        self.close()
+        raise RuntimeError(f"MetaWorld worker {worker} died (exit status {proc.returncode})")
+
     def _receive(self, worker: int, timeout: float | None = None) -> Any:
         """The value of worker `worker`'s next reply; RuntimeError if it failed or died."""
         conn, proc = self._conns[worker], self._procs[worker]
         waited = 0.0
-        while not conn.poll(1.0):
-            waited += 1.0
-            if proc.poll() is not None or (timeout is not None and waited >= timeout):
-                self.close()
-                raise RuntimeError(f"MetaWorld worker {worker} died (exit status {proc.returncode})"
-                                   if proc.returncode is not None else
-                                   f"MetaWorld worker {worker} did not answer within {timeout:.0f} s")
-        status, value = conn.recv()
+        try:
+            while not conn.poll(1.0):
+                waited += 1.0
+                if proc.poll() is not None:
+                    self._died(worker)
+                if timeout is not None and waited >= timeout:
+                    self.close()
+                    raise RuntimeError(f"MetaWorld worker {worker} did not answer within {timeout:.0f} s")
+            status, value = conn.recv()
+        except (EOFError, OSError):
+            self._died(worker)
         if status != "ok":
             self.close()
             raise RuntimeError(f"MetaWorld worker {worker} failed:\n{value}")
