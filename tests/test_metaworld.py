@@ -201,7 +201,7 @@ def test_demos_are_successful_replayable_and_independent_of_batching(tmp_path):
         np.testing.assert_array_equal(first.astype(np.float32), obs[0])
         successes = []
         for t, action in enumerate(actions):
-            o, _, _, _, info = env.step(action)
+            o, _, _, _, info = env.step(action.astype(np.float64))  # as the vector env sends it
             successes.append(bool(info["success"]))
             if t + 1 < len(obs):
                 np.testing.assert_array_equal(o.astype(np.float32), obs[t + 1])

@@ -267,6 +267,10 @@ def test_load_policy_errors(tmp_path, params):
         models.load_policy(other)
 
 
+PAPER_DEFAULT_HORIZON = {"metaworld_mt10": 3}
+"""Bundled policies whose default execution horizon is the paper's for their benchmark, not H/2."""
+
+
 @pytest.mark.parametrize("name", models.available())
 def test_bundled_policies_load_and_run(name):
     policy, params = models.load(name)
@@ -276,8 +280,10 @@ def test_bundled_policies_load_and_run(name):
     v = policy.velocity(params, policy.encode(params, models.make_obs(state, 0)),
                         jnp.zeros((policy.horizon, policy.action_dim)), jnp.float32(0.5))
     assert bool(jnp.all(jnp.isfinite(v)))
-    # Every bundled policy declares its calibrated mode scale and its default horizon (H/2).
-    assert policy.mode_scale > 0 and policy.default_horizon == policy.horizon // 2
+    # Every bundled policy declares its calibrated mode scale and its default horizon: H/2, or the
+    # paper's for its benchmark (MetaWorld: 3 of H = 5).
+    assert policy.mode_scale > 0
+    assert policy.default_horizon == PAPER_DEFAULT_HORIZON.get(name, policy.horizon // 2)
     size = sum(p.stat().st_size for p in pathlib.Path(models.bundle.bundled_root(), name).rglob("*")
                if p.is_file())
     assert size < 8 * 2**20

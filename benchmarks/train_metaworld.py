@@ -1,0 +1,82 @@
+"""Trains the bundled MetaWorld MT10 policy: one multi-task policy, H = 5, on scripted-policy demos.
+
+    python benchmarks/train_metaworld.py                                     # GPU-size run
+    python benchmarks/train_metaworld.py --episodes 50 --steps 6000 --workers 2   # CPU-size run
+    python benchmarks/train_metaworld.py --data-root runs/metaworld/data     # DIR/<name>/ datasets
+
+Runs in the MetaWorld environment (docs/metaworld.md). Demonstrations (`a3_jax.metaworld.collect_demos`:
+successful episodes of each MT10 task's scripted policy with Gaussian noise on its xyz deltas) are
+collected into `--work/data/<name>/` unless they are there already or `--data-root` is given; one
+policy is trained on all of them (task id = MT10 order) and exported to
+`a3_jax/checkpoints/<--name>/` with `training.json` recording data (content hashes, episodes,
+collection settings), model size, steps, losses, wall time and this command. The policy declares
+the paper's default execution horizon for MetaWorld, 3 of H = 5.
+"""
+
+import argparse
+import pathlib
+import sys
+
+from a3_jax import data
+from a3_jax import metaworld as mw
+from a3_jax.models import bundle
+from a3_jax.train import recipe
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", default=mw.MT10_NAME,
+                        help="mt10, or comma-separated MetaWorld names (default mt10)")
+    parser.add_argument("--name", default="metaworld_mt10", help="name of the bundled policy")
+    parser.add_argument("--episodes", type=int, default=100, help="successful episodes per task")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the demonstrations and the training")
+    parser.add_argument("--noise", type=float, default=mw.DEFAULT_NOISE, help="xyz action noise std")
+    parser.add_argument("--workers", type=int, default=1, help="MetaWorld worker processes")
+    parser.add_argument("--envs", type=int, default=8, help="environments stepped together")
+    parser.add_argument("--data-root", help="read DIR/<name>/ datasets instead of collecting")
+    parser.add_argument("--preset", default="small", choices=sorted(recipe.PRESET_TRAINING))
+    parser.add_argument("--steps", type=int, help="optimiser steps (default: the preset's x 4)")
+    parser.add_argument("--batch-size", type=int, help="batch size (default: the preset's)")
+    parser.add_argument("--horizon", type=int, default=5, help="chunk length H (the paper's 5)")
+    parser.add_argument("--default-horizon", type=int, default=3,
+                        help="execution horizon the policy declares (the paper's 3)")
+    parser.add_argument("--work", default="runs/metaworld", help="datasets and checkpoints")
+    parser.add_argument("--bundle-root", default=str(bundle.bundled_root()),
+                        help="where the policy goes (default: the package's checkpoints/)")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+
+    names = mw.MT10 if args.tasks == mw.MT10_NAME else tuple(args.tasks.split(","))
+    work = pathlib.Path(args.work)
+    data_root = pathlib.Path(args.data_root) if args.data_root else work / "data"
+    for name in names:
+        if not (data_root / name / "meta.json").is_file():
+            if args.data_root:
+                raise SystemExit(f"{data_root / name} holds no dataset")
+            mw.collect_demos(name, args.episodes, args.seed, data_root / name, noise=args.noise,
+                             num_envs=args.envs, num_workers=args.workers,
+                             progress=not args.no_progress)
+    demos = {}
+    for name in names:
+        meta = data.load(data_root / name).meta
+        demos[name] = {key: meta.get(key) for key in ("expert", "expert_noise", "post_success_steps",
+                                                      "expert_success_rate", "num_episodes",
+                                                      "metaworld_version")}
+    steps = args.steps or 4 * recipe.PRESET_TRAINING[args.preset]["steps"]
+    record = {"command": " ".join(["python", "benchmarks/train_metaworld.py", *(argv or sys.argv[1:])]),
+              "benchmark": "MetaWorld (metaworld 3.1.1), scripted-policy demonstrations",
+              "demonstrations": demos}
+    directory, metrics = recipe.train_policy(
+        [mw.qualified(n) for n in names], out=work / args.name, steps=steps,
+        data_dirs=[data_root / n for n in names], model_preset=args.preset, seed=args.seed,
+        batch_size=args.batch_size, horizon=args.horizon, progress=not args.no_progress,
+        policy_dir=pathlib.Path(args.bundle_root) / args.name, record=record)
+    bundle.declare(str(directory), default_horizon=args.default_horizon)
+    bundle.seal(directory)
+    print(f"{args.name}: {metrics['step']} steps, {metrics['num_parameters']} parameters, val loss "
+          f"{metrics['final_val_loss']:.4f} -> {directory}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
