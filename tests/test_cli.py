@@ -9,6 +9,7 @@ command-line combinations the CLI rejects itself, 2 bad names in a several-task 
 all, run in-process through `main`; where a command would write, the test checks nothing was.
 """
 
+import importlib.util
 import json
 import re
 import shutil
@@ -239,3 +240,22 @@ def test_bench_lists_and_runs_the_benchmark_scripts(tmp_path, capsys):
                  "--out", str(tmp_path / "r.json")]) == 0
     assert "differing from the first run: 0" in capsys.readouterr().out
     assert (tmp_path / "r.json").is_file()
+
+
+@pytest.mark.skipif(importlib.util.find_spec("metaworld") is not None, reason="MetaWorld is installed here")
+@pytest.mark.parametrize("task", ["metaworld/reach-v3", "mt10"])
+def test_collect_metaworld_without_it_names_its_own_environment(task, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    fails(["collect", "--task", task, "--episodes", "1", "--out", "x"], capsys,
+          r"MetaWorld is not installed here.*\.venv-metaworld/bin/pip install -e '\.\[metaworld\]'")
+    assert not list(tmp_path.iterdir())
+
+
+def test_collect_refuses_metaworld_flags_for_the_suite_and_bad_metaworld_names(capsys, tmp_path,
+                                                                              monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    fails(["collect", "--task", "reach", "--episodes", "1", "--out", "x", "--workers", "2"], capsys,
+          "--workers, --envs and --post-success-steps are for MetaWorld tasks")
+    fails(["collect", "--task", "metaworld/", "--episodes", "1", "--out", "x"], capsys,
+          "is not a MetaWorld task")
+    assert not list(tmp_path.iterdir())
