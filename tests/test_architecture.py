@@ -7,7 +7,7 @@ import re
 import sys
 
 ROOT = pathlib.Path(__file__).parents[1]
-BESIDE = ("envs", "models", "data", "train")  # beside the core: they may import it, it never imports them
+BESIDE = ("envs", "models", "data", "train", "metaworld")  # beside the core: they may import it, it never imports them
 MAY_IMPORT = {  # layer -> the layers its modules may import
     "core": {"core"},
     "beside": {"core", "beside"},

@@ -147,7 +147,7 @@ class MetaWorldVectorEnv:
             raise ValueError(f"episode_ids and mask must be ({self.num_envs},), got {ids.shape}, {mask.shape}")
         if seed < 0 or (ids[mask] < 0).any():
             raise ValueError(f"seed and episode ids must be >= 0, got {seed}, {ids[mask]}")
-        goals = [task_names.goal(seed, int(e)) for e in ids]
+        goals = {int(i): task_names.goal(seed, int(ids[i])) for i in np.flatnonzero(mask)}
         asked = []
         for w, part in enumerate(self._slices):
             local = np.flatnonzero(mask[part])
