@@ -61,8 +61,8 @@ class MetaWorldVectorEnv:
         Args:
           tasks: task names, MetaWorld's (`reach-v3`) or a3_jax's (`metaworld/reach-v3`).
           task_ids: (N,) the task of each environment; default one environment per task.
-          num_workers: worker processes, 1 ≤ num_workers ≤ N; environment i runs in worker
-            `i * num_workers // N` (contiguous slices).
+          num_workers: worker processes, 1 ≤ num_workers ≤ N, each stepping a contiguous slice of
+            the environments (`np.array_split(arange(N), num_workers)`).
           seed: default seed of `reset` (≥ 0).
           max_episode_steps: time limit; default (and at most) MetaWorld's `max_path_length`, 500.
           terminate_on_success: end an episode (`terminated`) at its first success, as MetaWorld's
@@ -98,8 +98,7 @@ class MetaWorldVectorEnv:
             child.close()
             self._procs.append(proc)
             self._conns.append(parent)
-        specs = [self._receive(w, START_TIMEOUT_S) for w in range(num_workers)]
-        spec = specs[0]
+        spec = [self._receive(w, START_TIMEOUT_S) for w in range(num_workers)][0]  # all alike
         self.obs_dim, self.action_dim = spec["obs_dim"], spec["action_dim"]
         self.control_dt, self.action_scale = spec["control_dt"], spec["action_scale"]
         limit = spec["max_path_length"]
