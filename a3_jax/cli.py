@@ -216,7 +216,8 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
                        "task).")
     p.add_argument("--task", required=True,
                    help="task name, or comma-separated names evaluated one after the other: "
-                        f"{', '.join(TASK_NAMES)}")
+                        f"{', '.join(TASK_NAMES)}; or MetaWorld's, in its own environment "
+                        f"(docs/metaworld.md): {METAWORLD_PREFIX}NAME or {MT10_NAME}")
     p.add_argument("--strategy", default="a3,fixed-grid",
                    help="comma-separated strategy names: a3, a3-paper, a3-released, a3:FIELD=VALUE[:...] "
                         "(any A3Config option, e.g. a3:num_steps=5), fixed:L, fixed-grid, each fixed one "
@@ -234,6 +235,8 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="a3_results", help="directory for the results files")
     p.add_argument("--no-timing", action="store_true", help="skip the per-decision latency measurement")
     p.add_argument("--distributed", action="store_true", help="call jax.distributed.initialize() first")
+    p.add_argument("--workers", type=_positive, default=None,
+                   help="MetaWorld: simulator worker processes (default 1)")
     p.add_argument("--block-episodes", type=_positive, default=None,
                    help="episodes per unit of work, each kept on disk as it finishes (default: a strategy's all)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -252,17 +255,28 @@ def _progress_options(args: argparse.Namespace) -> dict:
 INTERRUPTED_STATUS = 130  # 128 + SIGINT, as shells report it
 
 
-def _interrupted() -> None:
+def _interrupted(kept: bool = True) -> None:
     """Ctrl-C during an evaluation: one line, then exit at once. The finished units are on disk
     already; `os._exit`, not `sys.exit`, because interpreter shutdown waits for the compiled
-    rollout still in flight (seconds to minutes)."""
+    rollout still in flight (seconds to minutes). `kept`: whether finished strategies were kept
+    (the MJX suite's units) or only finished tasks' files (MetaWorld)."""
     sys.stdout.flush()
-    print("a3: interrupted; the finished strategies are kept in RESULTS.partial/ beside the results "
-          "file, and the same command resumes from them", file=sys.stderr, flush=True)
+    note = ("the finished strategies are kept in RESULTS.partial/ beside the results file, and the same "
+            "command resumes from them" if kept else "the results files of finished tasks are kept")
+    print(f"a3: interrupted; {note}", file=sys.stderr, flush=True)
     os._exit(INTERRUPTED_STATUS)
 
 
 def _eval(args: argparse.Namespace) -> int:
+    tasks = args.task.split(",")
+    metaworld = [t == MT10_NAME or t.startswith(METAWORLD_PREFIX) for t in tasks]
+    if any(metaworld):
+        if not all(metaworld):
+            raise UsageError("a3 eval: MetaWorld tasks and the MJX suite's run in different environments; "
+                             "evaluate them in separate commands")
+        return _eval_metaworld(args, tasks)
+    if args.workers is not None:
+        raise UsageError("a3 eval: --workers is for MetaWorld tasks (metaworld/NAME, mt10)")
     from a3_jax.eval import run
 
     try:
@@ -273,6 +287,31 @@ def _eval(args: argparse.Namespace) -> int:
                                    **_progress_options(args))
     except KeyboardInterrupt:
         _interrupted()
+    for path in paths:
+        print(f"wrote {path} and {path.with_suffix('.csv')}")
+    return 0
+
+
+def _eval_metaworld(args: argparse.Namespace, tasks: list[str]) -> int:
+    """`a3 eval --task metaworld/NAME|mt10`: through the host-loop runner, one results file a task."""
+    for flag, given in (("--perturb", args.perturb), ("--capacity", args.capacity),
+                        ("--block-episodes", args.block_episodes), ("--distributed", args.distributed)):
+        if given:
+            raise UsageError(f"a3 eval: {flag} is for the MJX suite's tasks, not MetaWorld's")
+    import importlib.util  # noqa: PLC0415
+
+    if importlib.util.find_spec("metaworld") is None:
+        raise UsageError(METAWORLD_INSTALL)
+    from a3_jax.metaworld.evaluate import DEFAULT_POLICY, evaluate_metaworld  # noqa: PLC0415
+
+    options = _progress_options(args)
+    try:
+        paths = evaluate_metaworld(tasks, args.strategy.split(","), episodes=args.episodes, seed=args.seed,
+                                   policy=args.policy or DEFAULT_POLICY, num_workers=args.workers or 1,
+                                   out_dir=args.out, progress=options["progress"],
+                                   progress_bar=options["progress_bar"])
+    except KeyboardInterrupt:
+        _interrupted(kept=False)
     for path in paths:
         print(f"wrote {path} and {path.with_suffix('.csv')}")
     return 0

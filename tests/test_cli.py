@@ -259,3 +259,22 @@ def test_collect_refuses_metaworld_flags_for_the_suite_and_bad_metaworld_names(c
     fails(["collect", "--task", "metaworld/", "--episodes", "1", "--out", "x"], capsys,
           "is not a MetaWorld task")
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.skipif(importlib.util.find_spec("metaworld") is not None, reason="MetaWorld is installed here")
+def test_eval_metaworld_without_it_names_its_own_environment(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    fails(["eval", "--task", "metaworld/reach-v3", "--episodes", "1"], capsys,
+          r"MetaWorld is not installed here.*\.venv-metaworld/bin/pip install -e '\.\[metaworld\]'")
+    assert not list(tmp_path.iterdir())
+
+
+def test_eval_keeps_the_two_suites_and_their_flags_apart(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    fails(["eval", "--task", "reach,mt10", "--episodes", "1"], capsys,
+          "MetaWorld tasks and the MJX suite's run in different environments")
+    fails(["eval", "--task", "reach", "--episodes", "1", "--workers", "2"], capsys,
+          "--workers is for MetaWorld tasks")
+    fails(["eval", "--task", "mt10", "--episodes", "1", "--perturb", "noise:0.1"], capsys,
+          "--perturb is for the MJX suite's tasks, not MetaWorld's")
+    assert not list(tmp_path.iterdir())

@@ -235,3 +235,33 @@ def test_cli_collects_a_metaworld_task(tmp_path, capsys):
     assert cli.main(["collect", "--task", "metaworld/push-v3", "--episodes", "1", "--out", str(out),
                      "--perturb", "noise:0.1"]) == 2
     assert "--perturb is for the MJX suite" in capsys.readouterr().err
+
+
+def test_eval_pairs_strategies_on_the_same_episodes_through_the_runner(tmp_path):
+    """`a3 eval --task metaworld/NAME` with the bundled MT10 policy: one results file, one row per
+    strategy (the grid expanded into fixed:1…H), every row on the same episodes, the runner's
+    timing in each; a second run of the same command gives the same episodes and decisions."""
+    from a3_jax import cli
+    from a3_jax.eval import results
+    from a3_jax.metaworld.evaluate import evaluate_metaworld
+
+    argv = ["eval", "--task", "metaworld/drawer-close-v3", "--strategy", "fixed:5,a3:num_samples=2",
+            "--episodes", "2", "--workers", "2", "--no-progress", "--out", str(tmp_path / "a")]
+    assert cli.main(argv) == 0
+    (path,) = (tmp_path / "a").glob("*.json")
+    rows = results.read(path)["rows"]
+    assert [r["strategy"] for r in rows] == ["fixed:5", "a3:num_samples=2"]
+    for row in rows:
+        assert row["episodes"] == 2 and row["task"] == "metaworld/drawer-close-v3"
+        assert 0 < row["mean_steps"] <= 500 and row["simulator_s"] > 0 and row["policy_s"] > 0
+        assert row["forward_calls"] >= row["mean_steps"] / 5
+    (again,) = evaluate_metaworld(["drawer-close-v3"], ["fixed:5", "a3:num_samples=2"], episodes=2,
+                                  num_workers=1, out_dir=tmp_path / "b", progress=lambda line: None)
+    for first, second in zip(rows, results.read(again)["rows"]):
+        for field in ("outcomes", "mean_steps", "forward_calls", "horizon_hist"):
+            assert first[field] == second[field], field
+    grid = evaluate_metaworld(["drawer-close-v3"], ["fixed-grid"], episodes=1, control_steps=10,
+                              out_dir=tmp_path / "c", progress=lambda line: None)
+    assert [r["strategy"] for r in results.read(grid[0])["rows"]] == [f"fixed:{l}" for l in range(1, 6)]
+    with pytest.raises(ValueError, match="not trained on metaworld/hammer-v3"):
+        evaluate_metaworld(["hammer-v3"], ["a3"], episodes=1, out_dir=tmp_path / "d")

@@ -29,6 +29,11 @@ environments are not simulated; their observation is returned unchanged, reward 
 truncated False. The runner then passes `active = ~finished` (finished: ended, or stopped by a
 non-finite action), so finished episodes cost no simulation and are never reset.
 
+**Episode ids at reset** (another optional extension). A vector environment with attribute
+`supports_episode_ids = True` is reset with `reset(seed=seed, episode_ids=episode_ids)` (the run's
+seed, None or an int, and the `(N,)` ids) instead of gymnasium's per-environment seed list, for
+environments whose episodes are a function of (seed, episode id) (`a3_jax.metaworld`).
+
 **Observation context.** `observe(obs_i, ctx) -> policy observation` runs inside the vmapped jit
 with `ctx = EnvContext(episode_id, seed, task_id)`, int32 scalars: episode ids and task ids from
 `run_host`'s arguments, else the vector environment's `episode_ids` / `task_ids` attributes, else
@@ -70,7 +75,8 @@ class VectorEnv(Protocol):
     then `step(actions, active=mask)` with `mask (N,) bool` must leave inactive environments
     unsimulated (observation unchanged, reward 0, terminated and truncated False); `episode_ids` and
     `task_ids`, `(N,)` ints, the defaults of `run_host`'s arguments. `reset` is called with
-    `seed` None or a list of N ints, and under DISABLED with `options={"reset_mask": (N,) bool}`.
+    `seed` None or a list of N ints, and under DISABLED with `options={"reset_mask": (N,) bool}`;
+    with `supports_episode_ids = True`, as `reset(seed=None | int, episode_ids=(N,) int32)`.
     """
 
     num_envs: int
@@ -267,7 +273,10 @@ def run_host(vec_env: VectorEnv, strategy, params, key: Array, control_steps: in
                                  unit="step") as bar:
         try:
             tick = time.perf_counter()
-            obs, _ = vec_env.reset(seed=None if seed is None else seeds.tolist())
+            if getattr(vec_env, "supports_episode_ids", False) is True:
+                obs, _ = vec_env.reset(seed=seed, episode_ids=episode_ids)
+            else:
+                obs, _ = vec_env.reset(seed=None if seed is None else seeds.tolist())
             simulator_s += time.perf_counter() - tick
             for _ in range(control_steps):
                 halted = done | (failure > 0)

@@ -60,13 +60,15 @@ def _judged(result: tuple | None) -> str:
     return f"{result[0]} (p = {'–' if result[1] is None else f'{result[1]:.3f}'})"
 
 
-def main_table(per_task: dict[str, list[dict]], info: dict, a3_spec: str = "a3") -> tuple[str, dict]:
+def main_table(per_task: dict[str, list[dict]], info: dict, a3_spec: str = "a3",
+               produced_by: str = "python benchmarks/main_table.py") -> tuple[str, dict]:
     """The main table in Markdown, and its verdicts per task (for the JSON beside it).
 
     Args:
       per_task: each task's results rows (`run.results_present`).
       info: their merged provenance, each task's meta under `info["tasks"]`.
       a3_spec: which A³ row the table reports.
+      produced_by: the command the table's caption names.
 
     Returns:
       `(markdown, {task: {default_l, best_l, held_out_l, vs_default, vs_best, vs_held_out}})`.
@@ -75,13 +77,13 @@ def main_table(per_task: dict[str, list[dict]], info: dict, a3_spec: str = "a3")
              f"Device: {info['device']} ({info['platform']}), jax {info['jax']}, {info['date']}; "
              f"{info['episodes']} episodes per cell, every strategy on the same episodes; "
              "success ± half-width of the 95 % Wilson interval. A³ = `" + a3_spec + "`. Default = the "
-             "execution horizon the policy declares in advance (the paper's \"Original\", H/2). Best "
+             "execution horizon the policy declares in advance (the paper's \"Original\"). Best "
              "fixed = the l with the highest success on this task (ties: fewer calls); choosing it after "
              "the fact favours fixed. Verdicts: win/loss when the exact paired McNemar test on the same "
              "episodes gives p < 0.05 (p shown), else tie; without per-episode outcomes (p = –), when "
              "the 95 % intervals do not overlap. Held out: l chosen on the even episodes, A³ against it "
              "on the odd ones (same test). NFE/ep: velocity evaluations per episode (network work). "
-             "Produced by `python benchmarks/main_table.py`.", "",
+             f"Produced by `{produced_by}`.", "",
              "| task | default l | its success | its calls/ep | A³ success | A³ mean l* | A³ calls/ep | "
              "A³ NFE/ep (default's) | vs default | best fixed l: success, calls/ep | vs best | "
              "held out: l, verdict | fixed-grid success l=1…H |",

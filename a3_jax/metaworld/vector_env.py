@@ -43,7 +43,8 @@ class MetaWorldVectorEnv:
       num_envs: N.
       tasks: MetaWorld task names (`reach-v3`, ...), task id = index.
       task_ids: (N,) int, each environment's task.
-      episode_ids: (N,) int, each environment's current episode (-1 before the first reset).
+      episode_ids: (N,) int, each environment's current episode (before the first reset, those
+        a plain `reset` starts: `default_episode_ids()`).
       seeds: (N,) int, the seed of each environment's current episode.
       obs_dim, action_dim: 39 and 4 (MetaWorld's).
       max_episode_steps: the time limit, control steps (MetaWorld's 500 unless given fewer).
@@ -52,6 +53,7 @@ class MetaWorldVectorEnv:
     """
 
     supports_active = True
+    supports_episode_ids = True  # `run_host` resets with (seed, episode ids)
 
     def __init__(self, tasks: Sequence[str], task_ids: Sequence[int] | None = None, *,
                  num_workers: int = 1, seed: int = 0, max_episode_steps: int | None = None,
@@ -106,7 +108,7 @@ class MetaWorldVectorEnv:
             self.close()
             raise ValueError(f"max_episode_steps must lie in [1, {limit}], got {max_episode_steps}")
         self.max_episode_steps = limit if max_episode_steps is None else int(max_episode_steps)
-        self.episode_ids = np.full(self.num_envs, -1, np.int64)
+        self.episode_ids = self.default_episode_ids()  # those a plain `reset` starts
         self.seeds = np.full(self.num_envs, self.seed, np.int64)
         self._obs = np.zeros((self.num_envs, self.obs_dim))
         self._steps = np.zeros(self.num_envs, np.int64)

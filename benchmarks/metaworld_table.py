@@ -1,0 +1,68 @@
+"""The MetaWorld main table: every MT10 task, A³ against the fixed grid l = 1 … H and the default l.
+
+Runs in the MetaWorld environment (docs/metaworld.md). For each task without a results file under
+`--out` yet (so an interrupted run resumes task by task, and parts run elsewhere join the table):
+`a3_jax.metaworld.evaluate.evaluate_metaworld([task], ["fixed-grid", A3], episodes=N)`, every strategy
+on the same N episodes (MetaWorld goals `goal(seed, e)`, e = 0 … N−1) through the host-loop runner,
+then the table of `a3_jax.eval.tables.main_table` (default horizon: the policy's, 3 for H = 5 as in
+the paper), written to `main_table.md` and `main_table.json`.
+
+    python benchmarks/metaworld_table.py --episodes 100 --workers 2 --out benchmarks/results/metaworld
+"""
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+from a3_jax.eval import results, tables
+from a3_jax.eval.run import merged_meta, results_paths
+from a3_jax.metaworld import MT10, qualified
+from a3_jax.metaworld.evaluate import DEFAULT_POLICY, evaluate_metaworld
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--tasks", default=",".join(MT10), help="MetaWorld names (default: MT10)")
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=1000,
+                        help="episodes' seed (default 1000: goals other than seed 0's, the demonstrations')")
+    parser.add_argument("--policy", default=DEFAULT_POLICY)
+    parser.add_argument("--a3", default="a3", help="the A³ strategy of the table")
+    parser.add_argument("--workers", type=int, default=os.cpu_count())
+    parser.add_argument("--out", default="benchmarks/results/metaworld")
+    parser.add_argument("--table-only", action="store_true", help="evaluate nothing; build the table")
+    args = parser.parse_args()
+    out, specs = Path(args.out), ["fixed-grid", args.a3]
+    tasks = [qualified(t) for t in args.tasks.split(",")]
+    for task in [] if args.table_only else tasks:
+        if all(p.exists() for p in results_paths(out, task, specs)):
+            continue
+        start = time.perf_counter()
+        evaluate_metaworld([task], specs, episodes=args.episodes, seed=args.seed, policy=args.policy,
+                           num_workers=args.workers, out_dir=out, progress=lambda line: print(line, flush=True))
+        print(f"{task}: {time.perf_counter() - start:.0f} s", flush=True)
+    per_task, metas = {}, {}
+    for task in tasks:
+        paths = results_paths(out, task, specs)
+        if all(p.exists() for p in paths):
+            files = [results.read(p) for p in paths]
+            per_task[task] = [row for f in files for row in f["rows"]]
+            metas[task] = files[0]["meta"]
+    if not per_task:
+        raise SystemExit(f"no results files for {specs} under {out}")
+    info = {**merged_meta(list(metas.values())), "tasks": metas}
+    text, verdicts = tables.main_table(per_task, info, args.a3, produced_by="python benchmarks/metaworld_table.py")
+    workers = " / ".join(sorted({str(m.get("num_workers", "?")) for m in metas.values()}))
+    text = text.replace("\n\n|", f"\n\nSimulator: MetaWorld (CPU, {workers} worker processes on "
+                                  f"{info['processor']}, {info['cpu_count']} cores); policy "
+                                  f"{args.policy}.\n\n|", 1)
+    (out / "main_table.md").write_text(text)
+    (out / "main_table.json").write_text(json.dumps({"meta": info, "a3": args.a3, "verdicts": verdicts,
+                                                     "rows": per_task}, indent=1))
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
