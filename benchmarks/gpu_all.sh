@@ -11,6 +11,9 @@
 #   determinism whether two runs with one seed give the same episodes, with and without
 #               --xla_gpu_deterministic_ops (four processes at once).
 #   ablation    the released options of the authors' code, one at a time, on push and stack (1000 episodes).
+#   perf        timed, the device to itself: the A³ decision of a3_jax against its PyTorch peer
+#               (benchmarks/torch_reference.py: eager, torch.compile, CUDA graphs), large preset,
+#               H = 10, 20, 50, K = 8; needs torch (pip install torch==2.13.0) on the machine.
 # The timed phases add to the results files (--merge: same device kept, another device starts a new
 # file). A warm machine keeps the work folder between calls, so the files measured by an earlier call
 # are kept; on a fresh machine the copies of benchmarks/results/ that travel with the checkout start
@@ -24,8 +27,8 @@
 # returns few files and refuses names with '+', which results files have); unpack it here and
 # rebuild the tables with main_table.py --table-only / ablation.py --tasks "" --out DIR.
 source benchmarks/gpu_env.sh
-PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism OUT [SECONDS]}
-OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism OUT [SECONDS]}
+PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|perf OUT [SECONDS]}
+OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|perf OUT [SECONDS]}
 END=$((SECONDS + ${3:-560}))
 WORK=/tmp/a3_gpu_results
 SIZES="1 8 64 512 4096 16384 32768"
@@ -134,6 +137,10 @@ sweep)
   evaluate_wave "$NOMINAL" "$NOMINAL_SPECS"
   wait_packing
   ls "$WORK/sweep" | wc -l ;;
+perf)
+  timeout "$(left $((END - 10)))" python3 benchmarks/torch_reference.py time --preset large --horizons 10,20,50 \
+    --check-count 20 --out "$WORK/perf_torch_gpu" > "$WORK/logs/perf_torch.log" 2>&1
+  tail -n 20 "$WORK/logs/perf_torch.log" ;;
 determinism)
   # Same seed, four runs of A³ on stack at once: two as is, two with deterministic GPU ops.
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.2
@@ -149,7 +156,7 @@ determinism)
     python3 benchmarks/reproducibility.py "$WORK/determinism/${mode}"_[12]/stack__a3.json --out "$WORK/determinism/$mode.json"
   done
   python3 benchmarks/reproducibility.py "$WORK"/determinism/{default,deterministic}_1/stack__a3.json ;;
-*) echo "unknown phase $PHASE (train, paper, tables, throughput, scale, ablation, sweep, determinism)"; exit 2 ;;
+*) echo "unknown phase $PHASE (train, paper, tables, throughput, scale, ablation, sweep, determinism, perf)"; exit 2 ;;
 esac
 pack
 echo "$PHASE done with $(left) s left"

@@ -18,6 +18,7 @@ PyTorch is a benchmark dependency only (`pip install torch==2.13.0`), never one 
 
 import argparse
 import json
+import os
 import math
 import platform
 import statistics
@@ -133,11 +134,12 @@ class TorchActionExpert(nn.Module):
         each `(depth, P + 1, heads, head_dim)`."""
         cfg = self.cfg
         state = F.pad(state.float(), (0, cfg.obs_dim - state.shape[0]))
-        state = (state - self.obs_mean[task]) / self.obs_std[task]
+        task = task.view(1)
+        state = (state - self.obs_mean.index_select(0, task)[0]) / self.obs_std.index_select(0, task)[0]
         h = F.gelu(_linear(self.state_in, state), approximate="tanh")
         h = F.gelu(_linear(self.state_hidden, h), approximate="tanh")
         tokens = _linear(self.state_out, h).view(cfg.prefix_tokens, cfg.width)
-        task_token = self.task_embedding(task.view(1))
+        task_token = self.task_embedding(task)
         tokens = torch.cat([tokens, task_token], dim=0) + self.prefix_position
         kv = _linear(self.prefix_kv, _linear(self.prefix_norm, tokens))
         kv = kv.view(cfg.prefix_length, cfg.depth, 2, cfg.heads, cfg.head_dim)
@@ -221,7 +223,8 @@ def decision_noises(key: jax.Array, config: A3Config, horizon: int, action_dim: 
     return np.asarray(sample), np.asarray(verify)
 
 
-def make_decision(model: TorchActionExpert, config: A3Config, scale: float | None) -> Callable:
+def make_decision(model: TorchActionExpert, config: A3Config, scale: float | None,
+                  velocity: Callable | None = None) -> Callable:
     """A³'s decision in eager PyTorch on injected noises (DESIGN §4), no host syncs inside.
 
     Args:
@@ -229,6 +232,7 @@ def make_decision(model: TorchActionExpert, config: A3Config, scale: float | Non
       config: an `A3Config` that `supported` accepts.
       scale: the unit of ε and τ (`a3_jax.commit.mode_scale`): a float, or None for the decision's
         own nearest-neighbour scale.
+      velocity: `model.velocity` or a compiled version of it (the default: `model.velocity`).
 
     Returns:
       `decide(state (d,), task () int64, sample_noise (K, H, A), verify_noise (2H, H, A))` ->
@@ -236,6 +240,7 @@ def make_decision(model: TorchActionExpert, config: A3Config, scale: float | Non
       v_inv (H,) bool, v_seq (H,) bool)`.
     """
     supported(config)
+    velocity = velocity or model.velocity
     cfg = model.cfg
     h, a = cfg.horizon, cfg.action_dim
     continuous = a - config.gripper_dims
@@ -249,20 +254,22 @@ def make_decision(model: TorchActionExpert, config: A3Config, scale: float | Non
         for t in times:
             if mask is not None:
                 x = torch.where(mask, t * noise + (1.0 - t) * known, x)
-            x = x - dt * model.velocity(keys, values, x, t)
+            x = x - dt * velocity(keys, values, x, t)
         return x if mask is None else torch.where(mask, known, x)
+
+    device = model.action_std.device
+    act_scale = torch.ones(a, device=device) if config.action_scale is None else \
+        torch.tensor(config.action_scale, device=device)
+    fixed_unit = None if scale is None else torch.tensor(max(scale, SCALE_FLOOR), device=device)
 
     def unit_free_states(chunks):
         """Stage 2: `(K, H, A)` normalised -> `(K, H, P)` cumulative states in units of σ·scale."""
-        act_scale = torch.ones(a, device=chunks.device) if config.action_scale is None else \
-            torch.tensor(config.action_scale, device=chunks.device)
         executed = (chunks * model.action_std + model.action_mean) * act_scale
         states = torch.cumsum(executed[..., :continuous], dim=1)
         return states / (config.distance_scale * model.action_std[:continuous] * act_scale[:continuous])
 
     def mode_consensus(states):
         """Stage 3: components of D̄ ≤ ε, best score, the paper's medoid, consensus R (Eq. 5)."""
-        device = states.device
         sq = ((states[:, None, :, None, :] - states[None, :, None, :, :]) ** 2).sum(-1)  # (K, K, H, H)
         steps = torch.arange(h, device=device)
         band = (steps[:, None] - steps[None, :]).abs() <= window
@@ -275,13 +282,13 @@ def make_decision(model: TorchActionExpert, config: A3Config, scale: float | Non
         upper = ids[:, None] < ids[None, :]
         pairs = torch.where(upper, big_d + big_d.T, 0.0)
         dist = torch.where(eye, 0.0, torch.where(pair_ok, (pairs + pairs.T) / (2 * h), torch.inf))
-        if scale is None:
+        if fixed_unit is None:
             off = torch.where(eye | ~torch.isfinite(dist), torch.inf, dist)
             nearest = off.amin(-1)
             median = torch.nanquantile(torch.where(torch.isfinite(nearest), nearest, torch.nan), 0.5)
             unit = torch.where(torch.isfinite(median), median, 1.0).clamp_min(SCALE_FLOOR)
         else:
-            unit = torch.tensor(max(scale, SCALE_FLOOR), device=device)
+            unit = fixed_unit
         reach = (dist <= config.cluster_threshold * unit) | eye
         for _ in range(max(1, (k - 1).bit_length())):
             reach = reach | (reach.float() @ reach.float() > 0)
@@ -298,7 +305,7 @@ def make_decision(model: TorchActionExpert, config: A3Config, scale: float | Non
         inside = labels == best
         medoid_cost = torch.where(inside, torch.where(inside[None, :], cost, 0.0).sum(1), torch.inf)
         draft_index = medoid_cost.argmin()
-        mean_d = torch.where(inside[:, None], d[:, draft_index, :], 0.0).sum(0) / inside.sum()
+        mean_d = torch.where(inside[:, None], d.index_select(1, draft_index.view(1))[:, 0], 0.0).sum(0) / inside.sum()
         return draft_index, (inside.sum() / k) * torch.exp(-mean_d)
 
     def verify(keys, values, draft, consensus, noise):
@@ -317,7 +324,7 @@ def make_decision(model: TorchActionExpert, config: A3Config, scale: float | Non
         keys, values = model.encode(state, task)
         chunks = euler(keys, values, sample_noise, config.num_steps)  # stage 1, (K, H, A)
         draft_index, consensus = mode_consensus(unit_free_states(chunks))
-        draft = chunks[draft_index]
+        draft = chunks.index_select(0, draft_index.view(1))[0]  # no host sync
         v_inv, v_seq = verify(keys, values, draft, consensus, verify_noise)
         leading = torch.cumprod((v_inv & v_seq).long(), 0).sum()      # stage 5, Eq. 10
         horizon = leading.clamp(min=1).clamp(config.min_horizon, max_horizon)
@@ -407,3 +414,242 @@ def compare(policy, params: PolicyParams, model: TorchActionExpert, config: A3Co
             "max_action_diff": max(r[4] for r in rows),
             "horizons": {str(v): horizons.count(v) for v in sorted(set(horizons))},
             "mismatches": [r[:4] for r in rows if r[0] != r[1] or r[2] != r[3]]}
+
+
+# --- Timing -----------------------------------------------------------------------------------------
+
+def device_name(device: str) -> str:
+    """The GPU's name (`torch.cuda.get_device_name`) or the CPU model (/proc/cpuinfo)."""
+    if device == "cuda":
+        return torch.cuda.get_device_name()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def median_ms(call: Callable[[int], Any], repeats: int, sync: Callable[[], None], warmup: int = 3) -> float:
+    """Median milliseconds of `call(i)` (each synced by `sync`) over `repeats` calls after `warmup`."""
+    for i in range(warmup):
+        call(i)
+        sync()
+    times = []
+    for i in range(repeats):
+        start = time.perf_counter()
+        call(warmup + i)
+        sync()
+        times.append(time.perf_counter() - start)
+    return 1e3 * statistics.median(times)
+
+
+def torch_modes(model: TorchActionExpert, config: A3Config, scale: float | None, device: str,
+                compile_mode: str, compile_scope: str) -> dict[str, Callable]:
+    """The timed PyTorch variants, each `(state, task) -> outputs` drawing its noises with torch.randn:
+    eager; `torch.compile` of the whole decision (`compile_scope="decision"`) or of the velocity
+    alone, the loops and stages left eager (`"velocity"`: inductor's C++ build of the whole
+    unrolled decision takes tens of minutes on a small CPU); on CUDA also the eager decision
+    captured whole in a CUDA graph and the decision under `torch.compile(mode="reduce-overhead")`
+    (inductor with CUDA graphs)."""
+    cfg = model.cfg
+    h, a, k = cfg.horizon, cfg.action_dim, config.num_samples
+
+    def with_noise(decide):
+        def random_decision(state, task):
+            return decide(state, task, torch.randn(k, h, a, device=device),
+                          torch.randn(2 * h, h, a, device=device))
+        return random_decision
+
+    eager = with_noise(make_decision(model, config, scale))
+    if compile_scope == "decision":
+        compiled = torch.compile(eager, mode=compile_mode, fullgraph=True)
+    else:
+        compiled = with_noise(make_decision(model, config, scale, torch.compile(
+            model.velocity, mode=compile_mode, fullgraph=True)))
+    modes = {"torch_eager": eager, "torch_compile": compiled}
+    if device == "cuda":
+        modes["torch_cudagraph"] = _cuda_graph(eager, cfg, device)
+        modes["torch_compile_cudagraph"] = torch.compile(eager, mode="reduce-overhead", fullgraph=True)
+    return modes
+
+
+def _cuda_graph(fn: Callable, cfg: ModelConfig, device: str) -> Callable:
+    """`fn(state, task)` captured once in a CUDA graph; each call copies its inputs into the
+    graph's static buffers and replays it (the random draws advance the captured generator)."""
+    state, task = torch.zeros(cfg.obs_dim, device=device), torch.zeros((), dtype=torch.long, device=device)
+    stream = torch.cuda.Stream()
+    stream.wait_stream(torch.cuda.current_stream())
+    with torch.cuda.stream(stream):
+        for _ in range(3):
+            fn(state, task)
+    torch.cuda.current_stream().wait_stream(stream)
+    graph = torch.cuda.CUDAGraph()
+    with torch.cuda.graph(graph):
+        outputs = fn(state, task)
+
+    def replay(new_state, new_task):
+        state.copy_(new_state)
+        task.copy_(new_task)
+        graph.replay()
+        return outputs
+
+    return replay
+
+
+def time_horizon(preset: str, horizon: int, config: A3Config, repeats: int, device: str,
+                 compile_mode: str, compile_scope: str, action_dim: int = 7, obs_dim: int = 32) -> dict:
+    """One row: median ms of a3_jax's `commit` and plain sample and of each PyTorch mode, at H."""
+    cfg = models.preset(preset, horizon=horizon, action_dim=action_dim, obs_dim=obs_dim, num_tasks=1)
+    policy, params = models.make_policy(cfg), models.init_params(cfg, jax.random.key(0))
+    count = repeats + 3
+    keys = jax.random.split(jax.random.key(1), count)
+    observations = [models.make_obs(jax.random.normal(kk, (obs_dim,))) for kk in keys]
+    decide_jax = jax.jit(lambda o, kk: a3_jax.commit(params, o, kk, policy=policy, config=config))
+
+    def plain(o, kk):  # the fixed-horizon baseline's call: encode, one chunk, denormalised
+        ctx = policy.encode(params, o)
+        chunk = sample_chunks(lambda x, t: policy.velocity(params, ctx, x, t), kk, 1, horizon,
+                              action_dim, config.num_steps)[0]
+        return a3_jax.normalization(policy, params).denormalize(chunk)
+
+    plain_jax = jax.jit(plain)
+    row = {"horizon": horizon, "preset": preset, "dtype": cfg.dtype, "parameters": models.num_parameters(params),
+           "nfe": config.nfe(horizon)}
+    for name, fn in (("jax_plain", plain_jax), ("jax_commit", decide_jax)):
+        out = [None]
+        row[f"{name}_ms"] = median_ms(lambda i: out.__setitem__(0, fn(observations[i], keys[i])), repeats,
+                                      lambda: jax.block_until_ready(out[0]))
+    model = torch_model(cfg, params, device)
+    states = [_torch_obs(o, device) for o in observations]
+    sync = torch.cuda.synchronize if device == "cuda" else (lambda: None)
+    with torch.inference_mode():
+        for name, fn in torch_modes(model, config, mode_scale(policy, config), device, compile_mode,
+                                    compile_scope).items():
+            start = time.perf_counter()
+            fn(*states[0])
+            sync()
+            row[f"{name}_first_call_s"] = time.perf_counter() - start
+            row[f"{name}_ms"] = median_ms(lambda i: fn(*states[i]), repeats, sync)
+    return row
+
+
+MODES = ("jax_plain", "jax_commit", "torch_eager", "torch_compile", "torch_cudagraph", "torch_compile_cudagraph")
+
+
+def markdown(result: dict) -> str:
+    """The results as a markdown table (median ms per decision; '–' where a mode did not run)."""
+    meta = result["meta"]
+    lines = [f"# A³ decision latency: a3_jax against its PyTorch peer", "",
+             f"Device: {meta['torch_device_name']} ({meta['torch_device']}); torch {meta['torch']}, "
+             f"jax {meta['jax']}; preset `{meta['preset']}`, K = {meta['num_samples']}, "
+             f"{meta['num_steps']} sampling and {meta['verify_steps']} verification steps; median of "
+             f"{meta['repeats']} calls after warm-up; torch.compile of the {meta['compile_scope']} "
+             f"(mode {meta['compile_mode']}); load average {meta['load_before']} before, "
+             f"{meta['load_after']} after; torch threads {meta['torch_threads']}.", ""]
+    if meta["torch_device"] != "cuda":
+        lines += ["CUDA graphs: not measured (no GPU on this machine).", ""]
+    lines += ["| H | NFE | " + " | ".join(MODES) + " | commit / torch best |",
+              "|---|---|" + "---|" * (len(MODES) + 1)]
+    for row in result["rows"]:
+        cells = [f"{row[m + '_ms']:.2f}" if m + "_ms" in row else "–" for m in MODES]
+        best = min(row[m + "_ms"] for m in MODES[2:] if m + "_ms" in row)
+        lines.append(f"| {row['horizon']} | {row['nfe']} | " + " | ".join(cells)
+                     + f" | {row['jax_commit_ms'] / best:.2f} |")
+    check = result.get("check")
+    if check:
+        lines += ["", "Equality on this device (float32 random-weight model, noises of `commit`'s key): "
+                  + ", ".join(f"H={c['horizon']}: {c['same_horizon']}/{c['decisions']} horizons, "
+                              f"{c['same_draft']}/{c['decisions']} drafts, max |Δa| {c['max_action_diff']:.1e}"
+                              for c in check)]
+    return "\n".join(lines) + "\n"
+
+
+RANDOM_CONFIG = A3Config(delta_scale=3.5)
+"""The random models' config: their re-decodings land far from the draft, and at δ = 1σ every horizon
+is the floor 1; δ = 3.5σ spreads them over 1 … H, so that equal horizons mean something."""
+
+
+def run_check(preset: str, horizons: list[int], count: int, device: str = "cpu") -> list[dict]:
+    """`compare` and `velocity_error` on a random-weight float32 model of `preset` per H, and on
+    the bundled `push` policy (its own H, A³'s defaults) with its calibrated mode scale and action
+    scale."""
+    results = []
+    for h in horizons:
+        cfg, policy, params = random_model(preset, h)
+        model = torch_model(cfg, params)
+        result = compare(policy, params, model, RANDOM_CONFIG, random_observations(cfg, count, 1))
+        results.append({"model": f"random {preset}", "horizon": h, "delta_scale": RANDOM_CONFIG.delta_scale,
+                        "velocity_max_abs_err": velocity_error(cfg, policy, params, model), **result})
+    policy, params = models.load("push")
+    info = models.info("push")
+    cfg = ModelConfig.from_dict(info["model"])
+    model = torch_model(cfg, params)
+    config = A3Config(action_scale=tuple(info["action_scale"]))
+    result = compare(policy, params, model, config, random_observations(cfg, count, 2))
+    results.append({"model": "bundled push", "horizon": cfg.horizon,
+                    "velocity_max_abs_err": velocity_error(cfg, policy, params, model), **result})
+    return results
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("command", choices=("check", "time"))
+    parser.add_argument("--out", default=None, help="results path without suffix: writes .json and .md")
+    parser.add_argument("--preset", default=None, help="timed model preset (default: large on GPU, small on CPU)")
+    parser.add_argument("--horizons", default="10,20,50")
+    parser.add_argument("--check-horizons", default="10,20")
+    parser.add_argument("--check-count", type=int, default=50, help="observations per equality check")
+    parser.add_argument("--samples", type=int, default=8)
+    parser.add_argument("--repeats", type=int, default=100)
+    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    parser.add_argument("--compile-mode", default="default", help="torch.compile mode of the timed decision")
+    parser.add_argument("--compile-scope", choices=("decision", "velocity"), default=None,
+                        help="what torch.compile compiles (default: decision on GPU, velocity on CPU)")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    device = "cuda" if torch.cuda.is_available() else "cpu"
+    check_horizons = [int(h) for h in args.check_horizons.split(",") if h]
+    check = run_check("small", check_horizons, args.check_count) if args.check_count else []
+    for c in check:
+        print(f"check {c['model']} H={c['horizon']}: |Δv| {c['velocity_max_abs_err']:.1e}, "
+              f"{c['same_horizon']}/{c['decisions']} horizons, {c['same_draft']}/{c['decisions']} drafts, "
+              f"|Δa| {c['max_action_diff']:.1e}, horizons {c['horizons']}", flush=True)
+    result = {"check": check}
+    if args.command == "time":
+        preset = args.preset or ("large" if device == "cuda" else "small")
+        config = A3Config(num_samples=args.samples)
+        scope = args.compile_scope or ("decision" if device == "cuda" else "velocity")
+        meta = provenance(preset=preset, num_samples=config.num_samples, num_steps=config.num_steps,
+                          verify_steps=config.verify_steps, repeats=args.repeats, torch=torch.__version__,
+                          torch_device=device, torch_device_name=device_name(device),
+                          torch_threads=torch.get_num_threads(), compile_mode=args.compile_mode,
+                          compile_scope=scope,
+                          load_before=[round(x, 2) for x in os.getloadavg()])
+        result = {"meta": meta, "check": check, "rows": []}
+        for h in (int(h) for h in args.horizons.split(",")):
+            row = time_horizon(preset, h, config, args.repeats, device, args.compile_mode, scope)
+            result["rows"].append(row)
+            print(" ".join(f"{k}={v:.2f}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()),
+                  flush=True)
+            meta["load_after"] = [round(x, 2) for x in os.getloadavg()]
+            if args.out:
+                _write(args.out, result)
+    elif args.out:
+        _write(args.out, result)
+    bad = [c for c in check if c["same_horizon"] < c["decisions"] or c["same_draft"] < c["decisions"]]
+    if bad:
+        raise SystemExit(f"the PyTorch decision differs from a3_jax's: {bad}")
+
+
+def _write(out: str, result: dict) -> None:
+    path = Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.with_suffix(".json").write_text(json.dumps(result, indent=1))
+    if "rows" in result:
+        path.with_suffix(".md").write_text(markdown(result))
+
+
+if __name__ == "__main__":
+    main()

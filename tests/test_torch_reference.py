@@ -1,0 +1,74 @@
+"""`benchmarks/torch_reference.py`: the PyTorch peer gives a3_jax's velocities and decisions.
+
+Skipped without PyTorch (a benchmark dependency only: `pip install torch==2.13.0`)."""
+
+import importlib.util
+import pathlib
+
+import jax
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from a3_jax import A3Config  # noqa: E402
+
+SCRIPT = pathlib.Path(__file__).parents[1] / "benchmarks" / "torch_reference.py"
+
+
+@pytest.fixture(scope="module")
+def ref():
+    spec = importlib.util.spec_from_file_location("torch_reference", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    torch.set_num_threads(2)
+    return module
+
+
+@pytest.fixture(scope="module")
+def tiny(ref):
+    cfg, policy, params = ref.random_model("tiny", 8, seed=8)
+    return cfg, policy, params, ref.torch_model(cfg, params)
+
+
+# Random weights re-decode far from the draft; this δ (in σ) spreads the horizons over 1 … H.
+CONFIG = A3Config(delta_scale=3.5)
+
+
+def test_velocity_matches_flax(ref, tiny):
+    cfg, policy, params, model = tiny
+    assert ref.velocity_error(cfg, policy, params, model, count=4) < 1e-5
+
+
+def test_converter_fills_every_weight(ref, tiny):
+    cfg, _, params, model = tiny
+    assert set(ref.state_dict_from_flax(params, cfg)) == set(model.state_dict())
+
+
+def test_noises_are_commits(ref, tiny):
+    """Injecting `decision_noises(key)` into the PyTorch decision reproduces `commit(key)`; the
+    noises of another key give other actions (the comparison can fail)."""
+    cfg, policy, params, model = tiny
+    config = CONFIG
+    obs = ref.random_observations(cfg, 1, 3)[0]
+    decide = ref.make_decision(model, config, None)
+    ours = ref.a3_jax.commit(params, obs, jax.random.key(7), policy=policy, config=config)
+    for seed, same in ((7, True), (8, False)):
+        sample, verify = ref.decision_noises(jax.random.key(seed), config, cfg.horizon, cfg.action_dim)
+        with torch.no_grad():
+            actions = decide(*ref._torch_obs(obs), torch.from_numpy(sample), torch.from_numpy(verify))[0]
+        assert np.allclose(actions.numpy(), np.asarray(ours.actions), atol=1e-4) == same
+
+
+def test_same_decisions(ref, tiny):
+    cfg, policy, params, model = tiny
+    result = ref.compare(policy, params, model, CONFIG, ref.random_observations(cfg, 10, 1))
+    assert len(result["horizons"]) > 1, result["horizons"]  # not only the floor l* = 1
+    assert result["mismatches"] == []
+    assert result["same_horizon"] == result["same_draft"] == 10
+    assert result["max_action_diff"] < 1e-4
+
+
+def test_rejects_options_it_does_not_implement(ref, tiny):
+    with pytest.raises(ValueError, match="verification"):
+        ref.make_decision(tiny[3], A3Config(verification="released"), None)
