@@ -397,11 +397,10 @@ def compare(policy, params: PolicyParams, model: TorchActionExpert, config: A3Co
     draws from its key; returns the counts of equal horizons and draft indices and the largest
     action difference (execution units)."""
     decide = make_decision(model, config, mode_scale(policy, config))
-    jax_commit = jax.jit(lambda o, kk: a3_jax.commit(params, o, kk, policy=policy, config=config))
     rows = []
     for i, obs in enumerate(observations):
         key = jax.random.key(seed + i)
-        ours = jax_commit(obs, key)
+        ours = a3_jax.commit(params, obs, key, policy=policy, config=config)
         sample, verify = decision_noises(key, config, policy.horizon, policy.action_dim)
         with torch.no_grad():
             actions, horizon, draft, *_ = decide(*_torch_obs(obs), torch.from_numpy(sample),
