@@ -211,3 +211,86 @@ def test_reproducibility_counts_the_episodes_two_runs_disagree_on(tmp_path):
     short = results.write(tmp_path / "short.json", {}, [results.summarize(stats(n=8), named("a3"))])
     with pytest.raises(SystemExit, match="different numbers of episodes"):
         module.compare([str(paths[0]), str(short)])
+
+
+def crowded_rows(h=10, perturb="noise:0.02"):
+    """A fixed grid whose horizons l ≥ 4 land on one point (more labels than free offsets around
+    it) and an A³ row landing exactly on fixed:3."""
+    rows = []
+    for l in range(1, h + 1):
+        row = results.summarize(stats(n=64), strategies.parse(f"fixed:{l}", PointPolicy(horizon=h)),
+                                task="push", perturb=perturb)
+        rate = 0.9 - 0.05 * min(l, 4)
+        rows.append({**row, "forward_calls": 50 / min(l, 4), "success_rate": rate, "ci95_low": rate - 0.05,
+                     "ci95_high": rate + 0.05})
+    a3 = results.summarize(stats(n=64), strategies.parse("a3", PointPolicy(horizon=h)), task="push",
+                           perturb=perturb)
+    keep = ("forward_calls", "success_rate", "ci95_low", "ci95_high")
+    return rows + [{**a3, **{k: rows[2][k] for k in keep}}]
+
+
+def drawn_figures(monkeypatch):
+    """The figures `plots` closes, kept open for inspection (drawn, so extents are final)."""
+    figures = []
+    monkeypatch.setattr(plots.plt, "close", figures.append)
+    return figures
+
+
+def test_tradeoff_labels_do_not_overlap_and_the_a3_star_hides_no_fixed_point(tmp_path, monkeypatch):
+    figures = drawn_figures(monkeypatch)
+    plots.tradeoff(crowded_rows(), tmp_path / "t.png")
+    fig = figures[0]
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    ax = fig.axes[0]
+    labels = [t for t in ax.texts if t.get_visible()]
+    boxes = [t.get_window_extent(renderer) for t in labels]
+    assert 3 <= len(labels) < 10 and labels[0].get_text() == "1"  # crowded: some are left out
+    assert all(t.get_text() in {str(l) for l in range(1, 11)} for t in labels)
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
+    legend = ax.get_legend().get_window_extent(renderer)
+    assert not any(box.overlaps(legend) for box in boxes)
+    frame = ax.get_window_extent(renderer)
+    assert all(frame.x0 <= b.x0 and b.x1 <= frame.x1 and frame.y0 <= b.y0 and b.y1 <= frame.y1 for b in boxes)
+    stars = [line for line in ax.lines if line.get_marker() == "*"]
+    dots = [line for line in ax.lines if line.get_marker() == "o"]
+    assert len(stars) == 1 and len(dots) == 1
+    assert stars[0].get_markerfacecolor() == "none" and dots[0].get_zorder() > stars[0].get_zorder()
+
+
+def test_every_plot_title_names_task_perturbation_and_episodes(tmp_path, monkeypatch):
+    rows = crowded_rows()
+    t = 30
+    trace = {"env_ids": [0, 1], "horizon": np.tile([3, 0, 0], (2, 10)),
+             "phase": (np.arange(t) > 15)[None].repeat(2, 0).astype(int), "active": np.ones((2, t), bool)}
+    meta = {"task": "push", "perturb": "noise:0.02", "episodes": 64, "horizon": 10}
+    path = results.write(tmp_path / "res.json", meta, rows, {"a3": trace})
+    figures = drawn_figures(monkeypatch)
+    assert len(plots.plot_results(path)) == 3
+    titles = [fig.axes[0].get_title() for fig in figures[:2]] + [figures[2]._suptitle.get_text()]
+    for title in titles:
+        assert "push" in title and "perturbation noise:0.02" in title and "64 episodes" in title, title
+    assert "2 shown" in titles[2] and "a3" in titles[2]
+    # The default titles, from the rows alone, say the same.
+    figures.clear()
+    plots.tradeoff(rows, tmp_path / "t.png")
+    plots.horizon_histogram(rows, tmp_path / "h.png")
+    assert all("push, perturbation noise:0.02, 64 episodes" in f.axes[0].get_title() for f in figures)
+    assert plots.heading({"task": "reach", "perturb": "", "episodes": 8}) == "reach, no perturbation, 8 episodes"
+    assert "perturbation not recorded" in plots.heading({"task": "reach"})
+
+
+def test_episode_legend_lies_outside_the_data(tmp_path, monkeypatch):
+    t = 40
+    trace = {"env_ids": [0, 1, 2], "horizon": np.tile([10, 0, 0, 0], (3, 10)),
+             "phase": (np.arange(t) < 20)[None].repeat(3, 0).astype(int), "active": np.ones((3, t), bool)}
+    figures = drawn_figures(monkeypatch)
+    plots.horizon_over_episode(trace, 10, tmp_path / "e.png", "title")
+    fig = figures[0]
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    assert len(legends) == 1
+    box = legends[0].get_window_extent(renderer)
+    assert not any(box.overlaps(ax.get_window_extent(renderer)) for ax in fig.axes)
+    assert box.x1 <= fig.bbox.x1  # and inside the figure

@@ -15,6 +15,9 @@ import numpy as np  # noqa: E402
 
 from a3_jax.eval import results  # noqa: E402
 
+EPISODE_ENVS = 4
+"""Traced environments drawn in the episode plot."""
+
 
 def _save(fig, path: str | Path, dpi: int = 110) -> Path:
     """Lays out `fig`, writes it to `path` (creating its folder), closes it; returns the path."""
@@ -26,9 +29,53 @@ def _save(fig, path: str | Path, dpi: int = 110) -> Path:
     return path
 
 
+def heading(meta: dict) -> str:
+    """What a figure shows, for its title: task, perturbation and episodes per strategy, e.g.
+    `push, perturbation noise:0.02, 64 episodes` (`no perturbation` for an empty spec, `perturbation
+    not recorded` where the key is missing, as in files written without it)."""
+    perturb = meta.get("perturb")
+    perturbation = ("perturbation not recorded" if perturb is None
+                    else f"perturbation {perturb}" if perturb else "no perturbation")
+    return f"{meta.get('task') or '?'}, {perturbation}, {meta.get('episodes', '?')} episodes"
+
+
+def rows_meta(rows: list[dict]) -> dict:
+    """Task, perturbation and episode count as `heading` reads them, from rows (their fields)."""
+    meta = {key: rows[0][key] for key in ("task", "perturb") if rows and key in rows[0]}
+    counts = list(dict.fromkeys(r["episodes"] for r in rows if "episodes" in r))
+    return {**meta, "episodes": " / ".join(map(str, counts)) if counts else "?"}
+
+
+def _place_labels(ax, points, texts, obstacles, **style) -> list:
+    """Annotates each data point with its text at the first of a few offsets where the label stays
+    inside the axes and overlaps neither an earlier label nor an obstacle (display bboxes); a label
+    with no free offset is left out. Labels take no part in the layout, so laying the figure out
+    again does not move the axes under them. Returns the annotations drawn."""
+    renderer = ax.figure.canvas.get_renderer()
+    frame = ax.get_window_extent(renderer)
+    offsets = ((4, 4), (4, -11), (-11, 4), (-11, -11), (6, 12), (6, -18))
+    placed, boxes = [], list(obstacles)
+    for point, text in zip(points, texts):
+        for offset in offsets:
+            note = ax.annotate(text, point, textcoords="offset points", xytext=offset, **style)
+            note.set_in_layout(False)
+            box = note.get_window_extent(renderer)
+            inside = frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1
+            if inside and not any(box.overlaps(other) for other in boxes):
+                placed.append(note)
+                boxes.append(box)
+                break
+            note.remove()
+    return placed
+
+
 def tradeoff(rows: list[dict], path: Path, title: str = "") -> Path:
     """Success rate (± 95 % CI) against forward calls per episode: the fixed-horizon curve, labelled
-    by l, and where each adaptive strategy lands (the paper's Fig. 3)."""
+    by l, and where each adaptive strategy lands (the paper's Fig. 3).
+
+    Adaptive strategies are hollow stars drawn under the fixed curve, so a fixed point they land on
+    stays visible; horizon labels that would overlap each other, the legend or a star are left out.
+    The default title is `heading` of the rows."""
     fig, ax = plt.subplots(figsize=(6, 4))
     fixed = sorted((r for r in rows if results.fixed_horizon(r) is not None), key=results.fixed_horizon)
     if fixed:
@@ -36,30 +83,38 @@ def tradeoff(rows: list[dict], path: Path, title: str = "") -> Path:
         y = [100 * r["success_rate"] for r in fixed]
         err = [[100 * (r["success_rate"] - r["ci95_low"]) for r in fixed],
                [100 * (r["ci95_high"] - r["success_rate"]) for r in fixed]]
-        ax.errorbar(x, y, yerr=err, marker="o", color="tab:gray", capsize=2, label="fixed horizon l")
-        for r, xi, yi in zip(fixed, x, y):
-            ax.annotate(str(results.fixed_horizon(r)), (xi, yi), textcoords="offset points", xytext=(4, 4),
-                        fontsize=8, color="tab:gray")
+        ax.errorbar(x, y, yerr=err, marker="o", color="tab:gray", capsize=2, label="fixed horizon l", zorder=3)
     adaptive_colors = [c for i, c in enumerate(plt.get_cmap("tab10").colors) if i != 7]  # 7 is the grey
+    stars = []
     for i, r in enumerate(r for r in rows if results.fixed_horizon(r) is None):
         color = adaptive_colors[(i + 3) % len(adaptive_colors)]  # red first, as A³ always was
-        ax.errorbar([r["forward_calls"]], [100 * r["success_rate"]],
-                    yerr=[[100 * (r["success_rate"] - r["ci95_low"])], [100 * (r["ci95_high"] - r["success_rate"])]],
-                    marker="*", markersize=14, color=color, capsize=3,
-                    label=f"{r['strategy']} (mean l = {r['mean_horizon']:.1f})")
+        bars = ax.errorbar([r["forward_calls"]], [100 * r["success_rate"]],
+                           yerr=[[100 * (r["success_rate"] - r["ci95_low"])],
+                                 [100 * (r["ci95_high"] - r["success_rate"])]],
+                           marker="*", markersize=14, markerfacecolor="none", markeredgewidth=1.5,
+                           color=color, capsize=3, zorder=2,
+                           label=f"{r['strategy']} (mean l = {r['mean_horizon']:.1f})")
+        stars.append(bars.lines[0])
     ax.set_xscale("log")
     ax.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
     ax.xaxis.set_minor_formatter(matplotlib.ticker.ScalarFormatter())
     ax.tick_params(axis="x", which="minor", labelsize=7)
     ax.set_xlabel("forward calls per episode")
     ax.set_ylabel("success rate (%)")
-    ax.set_title(title or "success vs inference cost")
+    ax.set_title(title or f"{heading(rows_meta(rows))}: success vs forward calls", fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    legend = ax.legend(fontsize=8, loc="best")
+    if fixed:
+        fig.tight_layout()  # labels are placed in display space: lay out first
+        renderer = fig.canvas.get_renderer()
+        obstacles = [legend.get_window_extent(renderer)] + [s.get_window_extent(renderer) for s in stars]
+        _place_labels(ax, list(zip(x, y)), [str(results.fixed_horizon(r)) for r in fixed], obstacles,
+                      fontsize=8, color="tab:gray")
     return _save(fig, path, dpi=120)
 
 
-def horizon_over_episode(trace: dict, horizon: int, path: Path, title: str = "", max_envs: int = 4) -> Path:
+def horizon_over_episode(trace: dict, horizon: int, path: Path, title: str = "",
+                         max_envs: int = EPISODE_ENVS) -> Path:
     """Committed horizon at each decision over an episode, contact-critical phases shaded."""
     h_all = np.asarray(trace["horizon"])
     phase_all, active_all = np.asarray(trace["phase"]), np.asarray(trace["active"])
@@ -79,7 +134,8 @@ def horizon_over_episode(trace: dict, horizon: int, path: Path, title: str = "",
         ax.axvline(live, color="k", linewidth=0.8, linestyle=":")
         ax.set_ylim(0, horizon + 0.5)
         ax.set_ylabel(f"env {int(env_id)}\nl*", fontsize=8)
-    axes[0, 0].legend(fontsize=7, loc="upper right")
+    # Outside the axes, right of the top one: inside it would cover the data.
+    axes[0, 0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     axes[-1, 0].set_xlabel("control step")
     fig.suptitle(title or "committed horizon over an episode", fontsize=10)
     return _save(fig, path, dpi=120)
@@ -96,7 +152,7 @@ def horizon_histogram(rows: list[dict], path: Path, title: str = "") -> Path:
                width=width, label=r["strategy"])
     ax.set_xlabel("committed horizon l*")
     ax.set_ylabel("fraction of decisions")
-    ax.set_title(title or "committed horizons")
+    ax.set_title(title or f"{heading(rows_meta(rows))}: committed horizons", fontsize=9)
     ax.legend(fontsize=8)
     return _save(fig, path, dpi=120)
 
@@ -108,14 +164,15 @@ def plot_results(path: str | Path, out_dir: str | Path | None = None) -> list[Pa
     out = Path(out_dir) if out_dir else path.parent
     out.mkdir(parents=True, exist_ok=True)
     stem, rows = path.stem, payload["rows"]
-    name = payload["meta"].get("task", "")
+    name = heading({**rows_meta(rows), **payload["meta"]})  # the meta's word where it has one
     made = [tradeoff(rows, out / f"{stem}_tradeoff.png", f"{name}: success vs forward calls")]
     if any(results.fixed_horizon(r) is None for r in rows):
         made.append(horizon_histogram(rows, out / f"{stem}_horizons.png", f"{name}: committed horizons"))
     for strategy, trace in payload.get("traces", {}).items():
+        shown = min(EPISODE_ENVS, len(trace["env_ids"]))
         made.append(horizon_over_episode(trace, payload["meta"]["horizon"],
                                          out / f"{stem}_{results.file_safe(strategy)}_episode.png",
-                                         f"{name}: {strategy} horizon over an episode"))
+                                         f"{name} ({shown} shown): {strategy} horizon over an episode"))
     return made
 
 
