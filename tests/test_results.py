@@ -285,8 +285,9 @@ def test_episode_legend_lies_outside_the_data(tmp_path, monkeypatch):
     trace = {"env_ids": [0, 1, 2], "horizon": np.tile([10, 0, 0, 0], (3, 10)),
              "phase": (np.arange(t) < 20)[None].repeat(3, 0).astype(int), "active": np.ones((3, t), bool)}
     figures = drawn_figures(monkeypatch)
-    plots.horizon_over_episode(trace, 10, tmp_path / "e.png", "title")
+    plots.horizon_over_episode(trace, 10, tmp_path / "e.png", "title", labels=["push", "stack", "reach"])
     fig = figures[0]
+    assert [ax.get_ylabel() for ax in fig.axes] == ["push\nl*", "stack\nl*", "reach\nl*"]
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     legends = [ax.get_legend() for ax in fig.axes if ax.get_legend()]

@@ -114,13 +114,15 @@ def tradeoff(rows: list[dict], path: Path, title: str = "") -> Path:
 
 
 def horizon_over_episode(trace: dict, horizon: int, path: Path, title: str = "",
-                         max_envs: int = EPISODE_ENVS) -> Path:
-    """Committed horizon at each decision over an episode, contact-critical phases shaded."""
+                         max_envs: int = EPISODE_ENVS, labels: list[str] | None = None) -> Path:
+    """Committed horizon at each decision over an episode, contact-critical phases shaded; one row
+    per traced environment, named by `labels` (default: `env ID`)."""
     h_all = np.asarray(trace["horizon"])
     phase_all, active_all = np.asarray(trace["phase"]), np.asarray(trace["active"])
     count = min(max_envs, len(h_all))
     fig, axes = plt.subplots(count, 1, figsize=(7, 1.6 * count + 0.6), sharex=True, squeeze=False)
-    for ax, h, phase, active, env_id in zip(axes[:, 0], h_all, phase_all, active_all, trace["env_ids"]):
+    labels = labels or [f"env {int(i)}" for i in trace["env_ids"]]
+    for ax, h, phase, active, label in zip(axes[:, 0], h_all, phase_all, active_all, labels):
         steps = np.arange(len(h))
         live = int(active.sum())
         contact = (phase == 1) & active
@@ -133,7 +135,7 @@ def horizon_over_episode(trace: dict, horizon: int, path: Path, title: str = "",
         ax.plot(steps[made], h[made], "o", color="tab:blue", markersize=3)
         ax.axvline(live, color="k", linewidth=0.8, linestyle=":")
         ax.set_ylim(0, horizon + 0.5)
-        ax.set_ylabel(f"env {int(env_id)}\nl*", fontsize=8)
+        ax.set_ylabel(f"{label}\nl*", fontsize=8)
     # Outside the axes, right of the top one: inside it would cover the data.
     axes[0, 0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     axes[-1, 0].set_xlabel("control step")
