@@ -249,10 +249,10 @@ def test_tradeoff_labels_do_not_overlap_and_the_a3_star_hides_no_fixed_point(tmp
     assert all(t.get_text() in {str(l) for l in range(1, 11)} for t in labels)
     assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
     legend = ax.get_legend().get_window_extent(renderer)
-    assert not any(box.overlaps(legend) for box in boxes)
+    stars = [line for line in ax.lines if line.get_marker() == "*"]
+    assert not any(box.overlaps(legend) or box.overlaps(stars[0].get_window_extent(renderer)) for box in boxes)
     frame = ax.get_window_extent(renderer)
     assert all(frame.x0 <= b.x0 and b.x1 <= frame.x1 and frame.y0 <= b.y0 and b.y1 <= frame.y1 for b in boxes)
-    stars = [line for line in ax.lines if line.get_marker() == "*"]
     dots = [line for line in ax.lines if line.get_marker() == "o"]
     assert len(stars) == 1 and len(dots) == 1
     assert stars[0].get_markerfacecolor() == "none" and dots[0].get_zorder() > stars[0].get_zorder()

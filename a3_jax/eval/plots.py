@@ -11,6 +11,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import matplotlib.ticker  # noqa: E402
+from matplotlib.transforms import Bbox  # noqa: E402
 import numpy as np  # noqa: E402
 
 from a3_jax.eval import results  # noqa: E402
@@ -85,7 +86,7 @@ def tradeoff(rows: list[dict], path: Path, title: str = "") -> Path:
                [100 * (r["ci95_high"] - r["success_rate"]) for r in fixed]]
         ax.errorbar(x, y, yerr=err, marker="o", color="tab:gray", capsize=2, label="fixed horizon l", zorder=3)
     adaptive_colors = [c for i, c in enumerate(plt.get_cmap("tab10").colors) if i != 7]  # 7 is the grey
-    stars = []
+    stars, bars_at = [], []  # each adaptive strategy's star and its error bar's ends: labels keep off
     for i, r in enumerate(r for r in rows if results.fixed_horizon(r) is None):
         color = adaptive_colors[(i + 3) % len(adaptive_colors)]  # red first, as A³ always was
         bars = ax.errorbar([r["forward_calls"]], [100 * r["success_rate"]],
@@ -95,6 +96,7 @@ def tradeoff(rows: list[dict], path: Path, title: str = "") -> Path:
                            color=color, capsize=3, zorder=2,
                            label=f"{r['strategy']} (mean l = {r['mean_horizon']:.1f})")
         stars.append(bars.lines[0])
+        bars_at.append([(r["forward_calls"], 100 * r[end]) for end in ("ci95_low", "ci95_high")])
     ax.set_xscale("log")
     ax.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
     ax.xaxis.set_minor_formatter(matplotlib.ticker.ScalarFormatter())
@@ -107,7 +109,8 @@ def tradeoff(rows: list[dict], path: Path, title: str = "") -> Path:
     if fixed:
         fig.tight_layout()  # labels are placed in display space: lay out first
         renderer = fig.canvas.get_renderer()
-        obstacles = [legend.get_window_extent(renderer)] + [s.get_window_extent(renderer) for s in stars]
+        obstacles = ([legend.get_window_extent(renderer)] + [s.get_window_extent(renderer) for s in stars]
+                     + [Bbox(ax.transData.transform(ends)).padded(4) for ends in bars_at])
         _place_labels(ax, list(zip(x, y)), [str(results.fixed_horizon(r)) for r in fixed], obstacles,
                       fontsize=8, color="tab:gray")
     return _save(fig, path, dpi=120)
