@@ -4,7 +4,7 @@ For each task and each bundled policy trained on it (the task's own, and `multi`
 the task): the fixed grid on N episodes (every l on the same episodes), the best fixed horizon, its
 success and the whole curve (success and forward calls against l), written to
 `benchmarks/results/policies.json`. The curve should show the paper's trade-off: forward calls fall
-as l grows, success eventually falls too. `--reuse DIR` takes the task's own-policy grids from
+as l grows, success eventually falls too. `--reuse DIR[,DIR…]` takes the grids of a task and policy from
 results files already written there (e.g. by `benchmarks/main_table.py`) instead of re-running them.
 
     python benchmarks/policies.py --episodes 64
@@ -19,8 +19,21 @@ import a3_jax
 from a3_jax import envs, models
 from a3_jax.eval import results
 from a3_jax.eval.evaluate import best_fixed
-from a3_jax.eval.run import evaluate_task, results_name
+from a3_jax.eval.run import evaluate_task
 from a3_jax.provenance import provenance
+
+
+def reusable(dirs: str | None, task: str, policy: str) -> Path | None:
+    """A results file under one of the comma-separated `dirs` holding `task`'s fixed grid measured
+    with `policy` (its meta's policy name or directory basename), or None."""
+    for directory in (dirs or "").split(","):
+        for path in sorted(Path(directory).glob(f"{results.file_safe(task)}__*.json")) if directory else []:
+            payload = results.read(path)
+            measured = Path(str(payload["meta"].get("policy", ""))).name
+            if (payload["meta"].get("task") == task and measured == policy
+                    and any(results.fixed_horizon(r) is not None for r in payload["rows"])):
+                return path
+    return None
 
 
 def main() -> None:
@@ -30,7 +43,8 @@ def main() -> None:
     parser.add_argument("--tasks", default=None, help="comma-separated (default: every registered task)")
     parser.add_argument("--out", default="benchmarks/results/policies.json")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--reuse", default=None, help="directory of results files to reuse")
+    parser.add_argument("--reuse", default=None,
+                        help="comma-separated directories of results files to reuse (fixed grids of the same task and policy)")
     args = parser.parse_args()
     tasks = args.tasks.split(",") if args.tasks else list(envs.names())
     out = Path(args.out)
@@ -39,10 +53,8 @@ def main() -> None:
         nominal = envs.make(task).nominal_name
         owners = [name for name in models.available() if nominal in models.info(name)["tasks"]]
         for policy in owners:
-            reused = Path(args.reuse or "-") / f"{results_name(task, ['a3', 'fixed-grid'], None)}.json"
-            if args.reuse and policy == nominal and reused.exists():
-                path = reused
-            else:
+            path = reusable(args.reuse, task, policy)
+            if path is None:
                 path = evaluate_task(task, ["fixed-grid"], episodes=args.episodes, seed=args.seed,
                                      policy=policy, out_dir=out.parent / "policies" / policy,
                                      timing=False, progress=lambda line: None)
