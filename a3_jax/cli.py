@@ -18,7 +18,7 @@ import sys
 from a3_jax import compile_cache
 from a3_jax.task_names import METAWORLD_PREFIX, MT10_NAME
 from a3_jax.task_names import NAMES as TASK_NAMES
-from a3_jax.xla_flags import set_cpu_flags
+from a3_jax.xla_flags import set_cpu_flags, set_deterministic
 
 PACKAGE = pathlib.Path(__file__).resolve().parent
 USAGE_STATUS = 2  # argparse's exit status for a bad command line; every `a3: error:` uses it
@@ -443,15 +443,18 @@ def _add_collect(sub: argparse._SubParsersAction) -> None:
 
 DEBUG_HELP = "on an error, show the traceback instead of one line"
 NO_CACHE_HELP = "do not keep compiled programs in the persistent compilation cache (demo, collect, train, eval)"
+DETERMINISTIC_HELP = ("deterministic GPU kernels (XLA's --xla_gpu_deterministic_ops): a rerun with the same seed "
+                      "gives the same episodes on a GPU too, at some speed")
 
 
 def parser() -> argparse.ArgumentParser:
-    """The `a3` parser: every subcommand, and `--debug`, `--no-compile-cache` before or after the
-    subcommand's name."""
+    """The `a3` parser: every subcommand, and `--debug`, `--no-compile-cache`, `--deterministic`
+    before or after the subcommand's name."""
     main_parser = _Parser(prog="a3", description=__doc__,
                           formatter_class=argparse.RawDescriptionHelpFormatter)
     main_parser.add_argument("--debug", action="store_true", help=DEBUG_HELP)
     main_parser.add_argument("--no-compile-cache", action="store_true", help=NO_CACHE_HELP)
+    main_parser.add_argument("--deterministic", action="store_true", help=DETERMINISTIC_HELP)
     main_parser.set_defaults(compiles=False)  # the commands that compile set it
     sub = main_parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_commands(sub)
@@ -459,6 +462,8 @@ def parser() -> argparse.ArgumentParser:
         command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=DEBUG_HELP)
         command.add_argument("--no-compile-cache", action="store_true", default=argparse.SUPPRESS,
                              help=NO_CACHE_HELP)
+        command.add_argument("--deterministic", action="store_true", default=argparse.SUPPRESS,
+                             help=DETERMINISTIC_HELP)
     return main_parser
 
 
@@ -470,6 +475,8 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as error:
         print(error_line(error), file=sys.stderr)
         return USAGE_STATUS
+    if args.deterministic:
+        set_deterministic()  # before any subcommand creates a JAX backend
     if args.compiles and not args.no_compile_cache:
         compile_cache.enable()
     try:

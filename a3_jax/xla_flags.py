@@ -65,3 +65,27 @@ def set_cpu_flags() -> None:
                            "first array or jax.devices()); call it first thing, or set XLA_FLAGS="
                            f"{' '.join(CPU_FLAGS)!r} in the environment")
     os.environ["XLA_FLAGS"] = flags
+
+
+DETERMINISTIC_FLAG = "--xla_gpu_deterministic_ops=true"
+"""Deterministic GPU kernels: two runs with one seed then give the same episodes (measured on an
+H200, A³ on stack, 1000 episodes: 105 differed without it, 0 with it; README "Reproducibility")."""
+
+
+def set_deterministic() -> None:
+    """Adds `DETERMINISTIC_FLAG` to `os.environ['XLA_FLAGS']` unless the flag is named there already.
+
+    Call it before JAX creates a backend, as `set_cpu_flags`. Harmless on the CPU (already
+    deterministic); on a GPU it trades some speed for bit-identical reruns.
+
+    Raises:
+      RuntimeError: the flag is missing and JAX's backends already exist, so XLA would ignore it.
+    """
+    current = os.environ.get("XLA_FLAGS", "")
+    name = DETERMINISTIC_FLAG.split("=", 1)[0]
+    if name in {token.split("=", 1)[0] for token in current.split()}:
+        return
+    if _backends_exist():
+        raise RuntimeError("a3_jax.xla_flags.set_deterministic() must run before JAX creates its backends; "
+                           f"or set XLA_FLAGS={DETERMINISTIC_FLAG!r} in the environment")
+    os.environ["XLA_FLAGS"] = f"{current.strip()} {DETERMINISTIC_FLAG}".strip()

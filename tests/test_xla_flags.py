@@ -63,3 +63,23 @@ def test_only_jaxlib_0_10_gets_them():
     assert xla_flags.needs_cpu_flags("0.10.2")
     assert not xla_flags.needs_cpu_flags("0.11.2")  # aborts on the unknown fusion-emitter flag
     assert not xla_flags.needs_cpu_flags("0.9.0")
+
+
+def test_a3_deterministic_sets_the_gpu_flag_before_the_backend_and_keeps_the_users():
+    """`a3 --deterministic COMMAND` (or after the command) puts --xla_gpu_deterministic_ops=true in
+    XLA_FLAGS before the command runs, keeping the user's flags; once named, it is not repeated;
+    after the backends exist, `set_deterministic` refuses."""
+    code = ("import os, sys\nfrom a3_jax import cli\n"
+            "cli._plot = lambda args: print(os.environ.get('XLA_FLAGS', '')) or 0\n"
+            "cli.main(sys.argv[1:])\n")
+    out = run_python(code.replace("sys.argv[1:]", "['--deterministic', 'plot', 'x.json']"), "--xla_dump_to=/tmp/x")
+    flags = out.stdout.split()
+    assert "--xla_dump_to=/tmp/x" in flags and flags.count(xla_flags.DETERMINISTIC_FLAG) == 1
+    out = run_python(code.replace("sys.argv[1:]", "['plot', 'x.json', '--deterministic']"),
+                     "--xla_gpu_deterministic_ops=false")
+    assert "--xla_gpu_deterministic_ops=false" in out.stdout and xla_flags.DETERMINISTIC_FLAG not in out.stdout
+    out = run_python(code.replace("sys.argv[1:]", "['plot', 'x.json']"), None)
+    assert xla_flags.DETERMINISTIC_FLAG not in out.stdout
+    out = run_python("import jax\nfrom a3_jax import xla_flags\njax.devices()\n"
+                     "try:\n    xla_flags.set_deterministic()\nexcept RuntimeError as e:\n    print(e)", None)
+    assert "must run before JAX creates its backends" in out.stdout
