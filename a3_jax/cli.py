@@ -302,7 +302,7 @@ def _eval_metaworld(args: argparse.Namespace, tasks: list[str]) -> int:
 
     if importlib.util.find_spec("metaworld") is None:
         raise UsageError(METAWORLD_INSTALL)
-    from a3_jax.metaworld.evaluate import DEFAULT_POLICY, evaluate_metaworld  # noqa: PLC0415
+    from a3_jax.eval.metaworld import DEFAULT_POLICY, evaluate_metaworld  # noqa: PLC0415
 
     options = _progress_options(args)
     try:

@@ -2,7 +2,7 @@
 
 Runs in the MetaWorld environment (docs/metaworld.md). For each task without a results file under
 `--out` yet (so an interrupted run resumes task by task, and parts run elsewhere join the table):
-`a3_jax.metaworld.evaluate.evaluate_metaworld([task], ["fixed-grid", A3], episodes=N)`, every strategy
+`a3_jax.eval.metaworld.evaluate_metaworld([task], ["fixed-grid", A3], episodes=N)`, every strategy
 on the same N episodes (MetaWorld goals `goal(seed, e)`, e = 0 … N−1) through the host-loop runner,
 then the table of `a3_jax.eval.tables.main_table` (default horizon: the policy's, 3 for H = 5 as in
 the paper), written to `main_table.md` and `main_table.json`.
@@ -19,7 +19,7 @@ from pathlib import Path
 from a3_jax.eval import results, tables
 from a3_jax.eval.run import merged_meta, results_paths
 from a3_jax.metaworld import MT10, qualified
-from a3_jax.metaworld.evaluate import DEFAULT_POLICY, evaluate_metaworld
+from a3_jax.eval.metaworld import DEFAULT_POLICY, evaluate_metaworld
 
 
 def main() -> None:

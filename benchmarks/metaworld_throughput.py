@@ -22,7 +22,7 @@ import numpy as np
 from a3_jax import models
 from a3_jax.eval.host import run_host
 from a3_jax.metaworld import MetaWorldVectorEnv
-from a3_jax.metaworld.evaluate import DEFAULT_POLICY, policy_task_id, strategy_values, task_observe
+from a3_jax.eval.metaworld import DEFAULT_POLICY, policy_task_id, strategy_values, task_observe
 from a3_jax.provenance import provenance
 
 

@@ -243,7 +243,7 @@ def test_eval_pairs_strategies_on_the_same_episodes_through_the_runner(tmp_path)
     timing in each; a second run of the same command gives the same episodes and decisions."""
     from a3_jax import cli
     from a3_jax.eval import results
-    from a3_jax.metaworld.evaluate import evaluate_metaworld
+    from a3_jax.eval.metaworld import evaluate_metaworld
 
     argv = ["eval", "--task", "metaworld/drawer-close-v3", "--strategy", "fixed:5,a3:num_samples=2",
             "--episodes", "2", "--workers", "2", "--no-progress", "--out", str(tmp_path / "a")]

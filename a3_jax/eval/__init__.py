@@ -4,6 +4,7 @@
   queue      per-environment action queues
   sharding   the harness with environments split over every device and host
   host       the same strategies on environments stepped from the host (gymnasium, simulators, robots)
+  metaworld  `a3 eval` on MetaWorld: each task's episodes through the host runner
   evaluate   every strategy on the same episodes: summaries, traces, timings
   latency    per-decision latency of a strategy
   results    summaries, the printed table, versioned JSON and CSV files
