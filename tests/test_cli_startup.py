@@ -1,5 +1,5 @@
 """`a3 --help` and every subcommand's help import neither JAX nor MuJoCo (so they are quick), and
-still list everything, task names included; `import a3_jax` alone loads no JAX either."""
+still list everything, task names included (`import a3_jax` alone: tests/test_init.py)."""
 
 import os
 import subprocess
@@ -50,17 +50,3 @@ def test_help_still_lists_every_command_task_and_global_flag():
         _, printed = heavy_modules_after(argv)
         flat = " ".join(printed.split())
         assert all(name in flat for name in NAMES), printed
-
-
-def test_bare_import_loads_no_jax_until_a_name_is_used():
-    code = ("import sys, a3_jax\n"
-            "assert 'jax' not in sys.modules, 'import a3_jax loaded jax'\n"
-            "a3_jax.A3Config\n"
-            "assert 'jax' in sys.modules\n"
-            "import a3_jax.commit  # loading the submodule must not rebind the function's name\n"
-            "assert callable(a3_jax.commit) and a3_jax.commit.__module__ == 'a3_jax.commit'\n"
-            "assert sorted(a3_jax.__all__) == sorted(n for n in dir(a3_jax) if n in a3_jax.__all__)\n")
-    out = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, JAX_PLATFORMS="cpu", PYTHONPATH=ROOT),
-                         capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr[-3000:]
-
