@@ -368,7 +368,7 @@ def _eval_metaworld(args: argparse.Namespace, tasks: list[str]) -> int:
     for flag, given in (("--perturb", args.perturb), ("--capacity", args.capacity),
                         ("--block-episodes", args.block_episodes), ("--distributed", args.distributed),
                         ("--coordinator", args.coordinator), ("--num-processes", args.num_processes),
-                        ("--process-id", args.process_id), ("--delay", args.delay or None)):
+                        ("--process-id", args.process_id)):
         if given is not None and given is not False:  # --process-id 0 counts as given
             raise UsageError(f"a3 eval: {flag} is for the MJX suite's tasks, not MetaWorld's")
     import importlib.util  # noqa: PLC0415
@@ -382,7 +382,7 @@ def _eval_metaworld(args: argparse.Namespace, tasks: list[str]) -> int:
         paths = evaluate_metaworld(tasks, args.strategy.split(","), episodes=args.episodes, seed=args.seed,
                                    policy=args.policy or DEFAULT_POLICY, num_workers=args.workers or 1,
                                    out_dir=args.out, progress=options["progress"],
-                                   progress_bar=options["progress_bar"])
+                                   progress_bar=options["progress_bar"], delay=args.delay)
     except KeyboardInterrupt:
         _interrupted(kept=False)
     for path in paths:

@@ -191,6 +191,7 @@ def test_host_runner_equals_jitted_harness_under_delay(make):
         host = run_host(JaxVectorEnv(env, key, 2), strategy, None, key, T, delay=2)
         for name, x, y in zip(jitted.stats._fields, jitted.stats, host.stats):
             np.testing.assert_array_equal(np.asarray(x), y, err_msg=f"{strategy.name}: {name}")
+        assert isinstance(host.timing.wall_s, float) and host.env_steps_per_s > 0  # the run's clock survives the delay
 
 
 class GymClock(gym.Env):

@@ -265,3 +265,26 @@ def test_eval_pairs_strategies_on_the_same_episodes_through_the_runner(tmp_path)
     assert [r["strategy"] for r in results.read(grid[0])["rows"]] == [f"fixed:{l}" for l in range(1, 6)]
     with pytest.raises(ValueError, match="not trained on metaworld/hammer-v3"):
         evaluate_metaworld(["hammer-v3"], ["a3"], episodes=1, out_dir=tmp_path / "d")
+
+
+def test_eval_under_an_inference_delay(tmp_path):
+    """`a3 eval --task metaworld/NAME --delay 2`: the host runner's delay rules on MetaWorld. The file
+    name, the meta and the rows carry the delay; a strategy blind to the delay is refused before any
+    worker starts, as is a delay longer than H/2 (H = 5)."""
+    from a3_jax import cli
+    from a3_jax.eval import results
+    from a3_jax.eval.metaworld import evaluate_metaworld
+
+    argv = ["eval", "--task", "metaworld/reach-v3", "--strategy", "fixed:3,a3:num_samples=2", "--delay", "2",
+            "--episodes", "2", "--no-progress", "--out", str(tmp_path)]
+    assert cli.main(argv) == 0
+    (path,) = tmp_path.glob("*.json")
+    assert "delay-2" in path.name
+    stored = results.read(path)
+    assert stored["meta"]["delay"] == 2
+    for row in stored["rows"]:
+        assert row["delay"] == 2 and row["episodes"] == 2 and 0 < row["mean_steps"] <= 500
+    with pytest.raises(ValueError, match="delay"):
+        evaluate_metaworld(["reach-v3"], ["ensemble"], episodes=1, delay=1, out_dir=tmp_path / "b")
+    with pytest.raises(ValueError, match="delay"):
+        evaluate_metaworld(["reach-v3"], ["fixed:3"], episodes=1, delay=3, out_dir=tmp_path / "c")

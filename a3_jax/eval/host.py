@@ -322,11 +322,11 @@ def run_host(vec_env: VectorEnv, strategy, params, key: Array, control_steps: in
                     horizon = np.where(finite, commitment.horizon[: lanes.size], 0).astype(np.int32)
                     queue_actions[lanes] = np.where(finite[:, None, None], actions, 0.0)
                     queue_length[lanes], queue_pointer[lanes] = horizon, 0
-                    if d:  # executed positions start … end − 1; the statistics count end − start
-                        start, end = delays.window(horizon, decisions[lanes] > 0, d, h)
-                        start, end = np.where(finite, start, 0), np.where(finite, end, 0)
-                        queue_length[lanes], queue_pointer[lanes] = end, start
-                        horizon = end - start
+                    if d:  # executed positions first … end − 1; the statistics count end − first
+                        first, end = delays.window(horizon, decisions[lanes] > 0, d, h)
+                        first, end = np.where(finite, first, 0), np.where(finite, end, 0)
+                        queue_length[lanes], queue_pointer[lanes] = end, first
+                        horizon = end - first
                     for leaf, new in zip(jax.tree_util.tree_leaves(state),
                                          jax.tree_util.tree_leaves(new_state)):
                         leaf[lanes] = new[: lanes.size]

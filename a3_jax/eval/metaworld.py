@@ -19,6 +19,7 @@ import jax
 import numpy as np
 
 from a3_jax import integrity, models, strategies
+from a3_jax.eval import delay as delays
 from a3_jax.eval import results
 from a3_jax.eval.host import EnvContext, run_host
 from a3_jax.eval.run import results_name
@@ -61,7 +62,7 @@ def evaluate_metaworld(tasks: list[str], specs: list[str], *, episodes: int = 10
                        policy: str = DEFAULT_POLICY, num_workers: int = 1,
                        out_dir: str | Path = "a3_results", progress: Callable = print,
                        progress_bar: bool = False, control_steps: int | None = None,
-                       python: str = sys.executable) -> list[Path]:
+                       python: str = sys.executable, delay: int = 0) -> list[Path]:
     """Evaluates the strategies `specs` on each MetaWorld task of `tasks`; one results file each.
 
     Args:
@@ -76,6 +77,8 @@ def evaluate_metaworld(tasks: list[str], specs: list[str], *, episodes: int = 10
       progress_bar: a bar over control steps per strategy.
       control_steps: the time limit, at most (and by default) MetaWorld's 500 steps.
       python: the interpreter of the workers (one with metaworld installed).
+      delay: d, an inference delay in control steps for every strategy (`a3_jax.eval.delay`, the
+        host runner's rules); 0: none. The rows and the meta record it; the file name carries it.
 
     Returns:
       The results files, one per task.
@@ -86,6 +89,8 @@ def evaluate_metaworld(tasks: list[str], specs: list[str], *, episodes: int = 10
     policy_fn, params = models.load(policy)
     task_ids = {name: policy_task_id(policy, name) for name in names}  # every name checked first
     values = strategy_values(specs, policy_fn)
+    for value in values:  # a strategy that cannot run under the delay fails before any worker starts
+        delays.check(value, delay)
     key = jax.random.key(seed)
     identity = {"policy": policy, "policy_digest": integrity.digest(models.info(policy))}
     paths = []
@@ -97,9 +102,10 @@ def evaluate_metaworld(tasks: list[str], specs: list[str], *, episodes: int = 10
             for value in values:
                 run = run_host(env, value, params, key, env.max_episode_steps, seed=seed,
                                episode_ids=np.arange(episodes), task_ids=np.full(episodes, task_ids[name]),
-                               observe=task_observe, progress=progress_bar)
+                               observe=task_observe, progress=progress_bar, delay=delay)
                 t = run.timing
-                rows.append(results.summarize(run.stats, value, task=qualified(name), perturb="") | {
+                rows.append(results.summarize(run.stats, value, task=qualified(name), perturb="") | ({
+                    "delay": delay} if delay else {}) | {
                     "wall_s": t.wall_s, "simulator_s": t.simulator_s, "policy_s": t.policy_s,
                     "compile_s": t.compile_s, "env_steps_per_s": run.env_steps_per_s,
                     "decisions_per_s": run.decisions_per_s, "num_workers": num_workers})
@@ -111,7 +117,7 @@ def evaluate_metaworld(tasks: list[str], specs: list[str], *, episodes: int = 10
                           horizon=policy_fn.horizon, default_horizon=getattr(policy_fn, "default_horizon", None),
                           mode_scale=getattr(policy_fn, "mode_scale", None),
                           strategies=[v.name for v in values], wall_s=walls, runner="host",
-                          num_workers=num_workers, **identity)
-        path = Path(out_dir) / f"{results_name(qualified(name), specs, None)}.json"
+                          num_workers=num_workers, **identity, **({"delay": delay} if delay else {}))
+        path = Path(out_dir) / f"{results_name(qualified(name), specs, None, delay)}.json"
         paths.append(results.write(path, meta, rows))
     return paths
