@@ -241,7 +241,7 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
                         "moh[:ratio=R:min_horizon=L:min_voters=V] (a Mixture-of-Horizons policy's cross-horizon "
                         "agreement); adahorizon[:threshold=T:replan_threshold=R:min_horizon=L] (flow vs discrete "
                         "head disagreement); "
-                        "rtc:L[:inpainting=guided|hard:max_guidance=B] (real-time chunking, for --delay); "
+                        "rtc:L[:inpainting=guided|hard:max_guidance=B:overlap=exp|linear|none] (real-time chunking, for --delay); "
                         "ablation (the paper's Table 3 rows) (default: a3,fixed-grid)")
     p.add_argument("--episodes", type=_positive, default=64, help="episodes per strategy (per l for the grid)")
     p.add_argument("--perturb", default=None, help="observation perturbation, e.g. noise:0.02, mask:0.3, stale:3")

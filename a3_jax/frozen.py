@@ -21,18 +21,58 @@ Array = jax.Array
 INPAINTINGS = ("hard", "guided")
 
 
+OVERLAPS = ("exp", "linear", "none")
+
+
 class Frozen(NamedTuple):
-    """The actions that execute while a decision is computed.
+    """The actions that execute while a decision is computed, and the previous chunk beyond them.
 
     Attributes:
       actions: `(d, A)` float32, denormalised (the queue's units): the previous decision's actions
         at times τ … τ + d − 1, in order.
       valid: () bool, there is a previous decision (False at an episode's first decision, which is
         computed before the episode starts: nothing executes during it, nothing is frozen).
+      overlap: `(H, A)` float32 denormalised or None: the previous decision's whole chunk aligned to
+        this one (position i holds its prediction for time τ + i; the first d are `actions`), zeros
+        past `overlap_end`. What real-time chunking's soft mask pulls toward (`weights`). The
+        harnesses always fill it; None: the frozen actions only.
+      overlap_end: () int32 or None: the positions 0 … overlap_end − 1 that `overlap` covers
+        (H − s, s the actions executed between the two decisions' observations).
     """
 
     actions: Array
     valid: Array
+    overlap: Array | None = None
+    overlap_end: Array | None = None
+
+
+def weights(d: int, end: Array, horizon: int, schedule: str) -> Array:
+    """`(H,)` real-time chunking's guidance weights (Black et al. 2025, Eq. 5): 1 on the d frozen
+    positions; on the overlap d ≤ i < end, `c_i·(e^{c_i} − 1)/(e − 1)` (`"exp"`) or `c_i`
+    (`"linear"`) with `c_i = (end − i)/(end − d + 1)`, decaying from below 1 toward 0; 0 from `end` on
+    (and on the overlap for `"none"`: RTC's hard masking). `end` is clipped to d … H."""
+    if schedule not in OVERLAPS:
+        raise ValueError(f"overlap schedule must be one of {OVERLAPS}, got {schedule!r}")
+    i = jnp.arange(horizon, dtype=jnp.float32)
+    end = jnp.clip(jnp.asarray(end, jnp.float32), d, horizon)
+    c = jnp.clip((end - i) / (end - d + 1.0), 0.0, 1.0)
+    soft = {"exp": c * jnp.expm1(c) / (jnp.e - 1.0), "linear": c, "none": jnp.zeros_like(c)}[schedule]
+    return jnp.where(i < d, 1.0, jnp.where(i < end, soft, 0.0))
+
+
+def guidance(frozen: Frozen, horizon: int, norm: Normalization, schedule: str) -> tuple[Array, Array]:
+    """The previous chunk as a guidance target of an `(H, A)` chunk, in normalised units.
+
+    Returns:
+      `(known, w)`: `(H, A)` the frozen actions then the previous chunk's overlap (`frozen.overlap`;
+      the frozen actions alone where it is None), `(H,)` `weights` (all 0 where not `frozen.valid`).
+    """
+    known, held = context(frozen, horizon, norm)
+    d = frozen.actions.shape[0]
+    if frozen.overlap is None:
+        return known, held.astype(jnp.float32)
+    aligned = jnp.where((jnp.arange(horizon) < d)[:, None], known, norm.normalize(frozen.overlap))
+    return aligned, jnp.where(frozen.valid, weights(d, frozen.overlap_end, horizon, schedule), 0.0)
 
 
 def context(frozen: Frozen, horizon: int, norm: Normalization) -> tuple[Array, Array]:
@@ -61,13 +101,15 @@ def hold(chunk: Array, frozen: Frozen) -> Array:
 
 def sample_with_prefix(velocity_fn: flow.VelocityFn, key: Array, num_samples: int, known: Array,
                        held: Array, num_steps: int, inpainting: str = "hard",
-                       max_guidance: float = 5.0, unroll: bool = False) -> Array:
+                       max_guidance: float = 5.0, unroll: bool = False,
+                       guide: Array | None = None) -> Array:
     """K chunks inpainted on a held prefix; the held positions equal `known` exactly.
 
     The noise is drawn as `sample.sample_chunks` draws it, so with nothing held the hard variant
     returns its chunks. `"hard"`: `flow.inpaint` (replacement before every velocity call);
-    `"guided"`: `flow.guided_inpaint` with weight 1 on the held positions and 0 elsewhere (real-time
-    chunking with hard masking: its soft-masked overlap is not used), then the held positions set.
+    `"guided"`: `flow.guided_inpaint` with the weights `guide` (default: 1 on the held positions, 0
+    elsewhere, real-time chunking's hard masking; `weights` gives its soft mask), then the held
+    positions set.
 
     Args:
       velocity_fn: `(x_t (H, A), t ()) -> (H, A)`.
@@ -77,6 +119,7 @@ def sample_with_prefix(velocity_fn: flow.VelocityFn, key: Array, num_samples: in
       num_steps: Euler steps (static).
       inpainting: `"hard"` or `"guided"`; max_guidance: β of `"guided"`.
       unroll: unroll the Euler loop (see `flow.sample`).
+      guide: `(H,)` the guidance weights of `"guided"` on `known` (see `guidance`); ignored by `"hard"`.
 
     Returns:
       `(K, H, A)` normalised chunks.
@@ -89,8 +132,8 @@ def sample_with_prefix(velocity_fn: flow.VelocityFn, key: Array, num_samples: in
     def one(eps):
         if inpainting == "hard":
             return flow.inpaint(velocity_fn, eps, known, held, num_steps, unroll)
-        out = flow.guided_inpaint(velocity_fn, eps, known, held.astype(known.dtype), num_steps,
-                                  max_guidance, unroll)
+        w = held.astype(known.dtype) if guide is None else guide
+        out = flow.guided_inpaint(velocity_fn, eps, known, w, num_steps, max_guidance, unroll)
         return jnp.where(held[:, None], known, out)
 
     return jax.vmap(one)(noise)

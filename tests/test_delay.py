@@ -66,6 +66,69 @@ def test_window_and_frozen_actions():
                                       [[2, 3], [5, 5]])  # nothing queued: position 0
 
 
+def test_overlap_aligns_the_queued_chunk_to_the_next_observation():
+    """The next decision observes queue position s = length − d: its position i is the queued
+    chunk's s + i, for the H − s positions the chunk covers; zeros after."""
+    for xp in (np, jnp):
+        chunks = xp.arange(2 * 8, dtype=xp.float32).reshape(2, 8, 1)
+        aligned, end = delays.overlap(chunks, xp.array([4, 6]), 2, xp)
+        np.testing.assert_array_equal(end, [6, 4])
+        np.testing.assert_array_equal(aligned[0, :, 0], [2, 3, 4, 5, 6, 7, 0, 0])
+        np.testing.assert_array_equal(aligned[1, :, 0], [12, 13, 14, 15, 0, 0, 0, 0])
+        frozen = delays.frozen_actions(chunks, xp.array([4, 6]), 2, xp)
+        np.testing.assert_array_equal(aligned[:, :2], frozen)  # the first d are the frozen actions
+
+
+def rtc_eq5(d: int, horizon: int, s: int, schedule: str) -> np.ndarray:
+    """RTC's soft mask (Black et al. 2025, Eq. 5), transcribed: W_i = 1 for i < d,
+    c_i (e^{c_i} − 1)/(e − 1) for d ≤ i < H − s with c_i = (H − s − i)/(H − s − d + 1), 0 after."""
+    out = np.zeros(horizon)
+    for i in range(horizon):
+        if i < d:
+            out[i] = 1.0
+        elif i < horizon - s:
+            c = (horizon - s - i) / (horizon - s - d + 1)
+            out[i] = {"exp": c * (np.exp(c) - 1) / (np.e - 1), "linear": c, "none": 0.0}[schedule]
+    return out
+
+
+def test_soft_mask_weights_are_rtc_eq5():
+    from a3_jax.frozen import weights
+
+    for h, d in ((8, 1), (8, 2), (10, 3), (5, 2)):
+        for s in range(d, h - d + 1):
+            for schedule in ("exp", "linear", "none"):
+                np.testing.assert_allclose(weights(d, jnp.int32(h - s), h, schedule), rtc_eq5(d, h, s, schedule),
+                                           rtol=1e-6, atol=1e-7, err_msg=f"H={h} d={d} s={s} {schedule}")
+    with pytest.raises(ValueError, match="overlap schedule"):
+        weights(2, 6, 8, "cosine")
+
+
+def test_rtc_soft_mask_pulls_toward_the_previous_chunk_by_its_weights():
+    """A policy whose velocity is 0 leaves each position at its noise, so guidance alone moves it:
+    x ← x + (1/N)·c(t)·W_i·(y_i − x) per step (y the previous chunk, `flow.guided_inpaint`), a
+    closed form per position. RTC's exp mask pulls the overlap toward the previous chunk by exactly
+    that; `overlap=none` (hard masking) and positions past the overlap are left at the noise."""
+    from a3_jax import flow
+
+    h, a, d, end, key = 8, 2, 2, 6, jax.random.key(4)
+    policy = TargetPolicy(horizon=h, action_dim=a, scatter_from=0)  # velocity 0 everywhere
+    frozen = Frozen(jnp.full((d, a), 3.0), jnp.bool_(True), jnp.full((h, a), 3.0).at[end:].set(0.0),
+                    jnp.int32(end))
+    eps = np.asarray(jax.random.normal(key, (1, h, a))[0])
+    c = np.asarray(flow.guidance_weight(flow.euler_times(10), 5.0))
+    for schedule in ("exp", "linear", "none"):
+        out, _ = strategies.RTC(policy, 4, overlap=schedule).plan_delayed(None, jnp.zeros(a), key, (), frozen)
+        w = rtc_eq5(d, h, h - end, schedule)
+        expected = 3.0 + (eps - 3.0) * np.prod(1 - 0.1 * c[None, :] * w[:, None], axis=1)[:, None]
+        expected[end:] = eps[end:]  # weight 0: the noise
+        expected[:d] = 3.0  # the frozen actions, held exactly
+        np.testing.assert_allclose(out.actions, expected, rtol=1e-5, atol=1e-5, err_msg=schedule)
+    soft, _ = strategies.RTC(policy, 4).plan_delayed(None, jnp.zeros(a), key, (), frozen)
+    hard, _ = strategies.RTC(policy, 4, overlap="none").plan_delayed(None, jnp.zeros(a), key, (), frozen)
+    assert np.all(np.abs(np.asarray(soft.actions[d:end]) - 3) < np.abs(np.asarray(hard.actions[d:end]) - 3))
+
+
 def test_bad_delays_and_strategies_without_plan_delayed_are_refused():
     policy = PointPolicy(horizon=6)
     assert delays.check(strategies.TemporalEnsemble(policy), 0) == 0  # no delay: every strategy
@@ -296,10 +359,13 @@ def test_rtc_names_parse_and_round_trip():
     policy = PointPolicy(horizon=6)
     value = strategies.parse("rtc:4:inpainting=hard", policy)
     assert value == strategies.RTC(policy, 4, inpainting="hard") and value.name == "rtc:4:inpainting=hard"
-    for text in ("rtc:4", "rtc:2:num_steps=5:max_guidance=2.5"):
+    for text in ("rtc:4", "rtc:2:num_steps=5:max_guidance=2.5", "rtc:3:overlap=none"):
         assert strategies.spec.name(strategies.parse(text, policy)) == text
+    assert strategies.parse("rtc:4", policy).overlap == "exp"  # RTC's soft mask by default
+    with pytest.raises(ValueError, match="overlap must be one of"):
+        strategies.parse("rtc:4:overlap=cosine", policy)
     assert strategies.describe("rtc:4") == {"kind": "rtc", "horizon": 4, "inpainting": "guided",
-                                            "max_guidance": 5.0, "num_steps": 10}
+                                            "max_guidance": 5.0, "overlap": "exp", "num_steps": 10}
     for bad in ("rtc", "rtc:0", "rtc:7", "rtc:3:inpainting=soft", "rtc:3:max_guidance=0", "rtc:3:m=1"):
         with pytest.raises(ValueError, match="rtc"):
             strategies.parse(bad, policy)

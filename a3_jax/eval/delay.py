@@ -67,6 +67,20 @@ def window(horizon, started, delay: int, chunk: int, xp=np):
     return start, end
 
 
+def overlap(actions, length, delay: int, xp=np):
+    """`((B, H, A), (B,))`: each queued chunk `(B, H, A)` aligned to the next decision, and the end
+    of the alignment (`a3_jax.frozen.Frozen.overlap`, `.overlap_end`). The next decision observes the
+    time of queue position `s = length − d`, so its position i is the queued chunk's `s + i`, for
+    i < H − s; zeros after (`length (B,)` the queues' end positions; rows where no chunk is queued
+    mean nothing)."""
+    h = actions.shape[1]
+    shift = xp.maximum(length - delay, 0)
+    index = shift[:, None] + xp.arange(h)[None, :]
+    aligned = xp.take_along_axis(actions, xp.minimum(index, h - 1)[:, :, None], axis=1)
+    aligned = xp.where((index < h)[:, :, None], aligned, 0.0).astype(actions.dtype)
+    return aligned, (h - shift).astype(np.int32)
+
+
 def frozen_actions(actions, length, delay: int, xp=np):
     """`(B, d, A)`: positions `length − d … length − 1` of each queued chunk `(B, H, A)`, the actions
     that execute while the next decision is computed (`length (B,)` the queues' end positions;

@@ -305,8 +305,9 @@ def run_host(vec_env: VectorEnv, strategy, params, key: Array, control_steps: in
                         seen = jax.tree_util.tree_map(lambda now, old: np.where(
                             started.reshape((-1,) + (1,) * (np.ndim(now) - 1)), old[padded],
                             np.asarray(now)[padded]), obs, snapshot)
-                        extra = (Frozen(delays.frozen_actions(queue_actions[padded],
-                                                              queue_length[padded], d), started),)
+                        queued, length = queue_actions[padded], queue_length[padded]
+                        extra = (Frozen(delays.frozen_actions(queued, length, d), started,
+                                        *delays.overlap(queued, length, d)),)
                     else:
                         seen = jax.tree_util.tree_map(lambda x: np.asarray(x)[padded], obs)
                     tick, compiled_before = time.perf_counter(), clock.compile_s

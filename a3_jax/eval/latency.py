@@ -13,11 +13,14 @@ def decision_latency(strategy, params, obs, key: jax.Array, repeats: int = 20, d
     """Median wall time in seconds of `strategy.plan` at batch 1 (compiled, warmed up, synced).
 
     Each repeat uses a fresh key so no result is reused; `jax.block_until_ready` ends each timing.
-    `delay` d > 0: `strategy.plan_delayed` with d frozen actions (zeros), the decision under delay.
+    `delay` d > 0: `strategy.plan_delayed` with d frozen actions and an overlap (zeros), the decision
+    under delay.
     """
     plan = jax.jit(strategy.plan)
     if delay:
-        frozen = Frozen(jnp.zeros((delay, strategy.policy.action_dim), jnp.float32), jnp.bool_(True))
+        h, a = strategy.policy.horizon, strategy.policy.action_dim
+        frozen = Frozen(jnp.zeros((delay, a), jnp.float32), jnp.bool_(True), jnp.zeros((h, a), jnp.float32),
+                        jnp.int32(h))
         plan = jax.jit(lambda p, o, k, s: strategy.plan_delayed(p, o, k, s, frozen))
     state = strategy.init()
     keys = jax.random.split(key, repeats + 2)

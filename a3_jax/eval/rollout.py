@@ -176,8 +176,9 @@ def make_rollout(env, strategy, num_envs: int, *, capacity: int | None = None,
                 seen = jax.tree_util.tree_map(
                     lambda now, old: jnp.where(started.reshape((-1,) + (1,) * (now.ndim - 1)), old, now),
                     carry.env.obs[lanes], carry.snapshot[lanes])
-                frozen = Frozen(delays.frozen_actions(carry.queue.actions[lanes], carry.queue.length[lanes],
-                                                      d, jnp), started)
+                queued, length = carry.queue.actions[lanes], carry.queue.length[lanes]
+                frozen = Frozen(delays.frozen_actions(queued, length, d, jnp), started,
+                                *delays.overlap(queued, length, d, jnp))
                 commitment, state_out = plan_delayed(params, jax.vmap(observe)(seen), keys, state_in, frozen)
             else:
                 commitment, state_out = plan(params, obs, keys, state_in)

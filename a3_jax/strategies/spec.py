@@ -20,14 +20,15 @@
               [:gripper_dims=G][:num_steps=N]
                                          AdaHorizon(policy, T, R, L, …): commit while the flow
                                          chunk agrees with the discrete head's
-    rtc:L[:inpainting=guided|hard][:max_guidance=B][:num_steps=N]
+    rtc:L[:inpainting=guided|hard][:max_guidance=B][:overlap=exp|linear|none][:num_steps=N]
                                          RTC(policy, L, …): real-time chunking, for evaluations
                                          under inference delay (without delay it is fixed:L)
 
 The inference delay is not part of a name: it is the robot's (the harness's), an evaluation option
 (`a3 eval --delay D`, `a3_jax.eval.delay`) that every strategy of a run shares; a strategy learns
 the actions it must freeze from the harness (`plan_delayed`). Under delay `fixed:L` is the naive
-baseline, `rtc:L` inpaints the frozen actions, and every A³ name is A³ with delay.
+baseline, `rtc:L` inpaints the frozen actions (guided, with RTC's soft mask over the previous chunk), and
+every A³ name is A³ with delay.
 
 Every `A3Config` field but `action_scale` (the task's units, not an experiment's) can be set, each
 through this one path; `num_steps` (Euler steps per sampled chunk) defaults to 10 for every kind.
@@ -47,7 +48,7 @@ from typing import Any
 
 from a3_jax.commit import check_config
 from a3_jax.config import A3Config
-from a3_jax.frozen import INPAINTINGS
+from a3_jax.frozen import INPAINTINGS, OVERLAPS
 from a3_jax.policy import FlowPolicy
 from a3_jax.strategies.a3 import A3
 from a3_jax.strategies.adahorizon import AdaHorizon
@@ -65,7 +66,7 @@ CHOICES = ("a3", "a3-paper", "a3-released", "a3:FIELD=VALUE[:FIELD=VALUE…]", "
            "autohorizon[:threshold=T:step=S:min_horizon=L:max_horizon=L:num_steps=N]",
            "moh[:ratio=R:min_horizon=L:min_voters=V:max_horizon=L]",
            "adahorizon[:threshold=T:replan_threshold=R:min_horizon=L:max_horizon=L]",
-           "rtc:L[:inpainting=guided|hard:max_guidance=B:num_steps=N]", "ablation (the paper's Table 3 rows)")
+           "rtc:L[:inpainting=guided|hard:max_guidance=B:overlap=exp|linear|none:num_steps=N]", "ablation (the paper's Table 3 rows)")
 PRESETS = {"a3": A3Config, "a3-paper": A3Config.paper, "a3-released": A3Config.released}
 # A3Config fields that a strategy name may set (action_scale is the task's, not an experiment's).
 OVERRIDABLE = tuple(f.name for f in dataclasses.fields(A3Config) if f.name != "action_scale")
@@ -82,7 +83,7 @@ AUTOHORIZON_DEFAULTS = _defaults(AutoHorizon, "threshold", "step", "min_horizon"
 MOH_DEFAULTS = _defaults(MoH, "ratio", "min_horizon", "min_voters", "max_horizon", "gripper_dims", "num_steps")
 ADAHORIZON_DEFAULTS = _defaults(AdaHorizon, "threshold", "replan_threshold", "min_horizon", "max_horizon",
                                 "gripper_dims", "num_steps")
-RTC_DEFAULTS = _defaults(RTC, "inpainting", "max_guidance", "num_steps")
+RTC_DEFAULTS = _defaults(RTC, "inpainting", "max_guidance", "overlap", "num_steps")
 # The paper's ablation (Table 3) in order: the policy at its default horizon, + consensus-ordered
 # conditional invariance alone, + prefix-closed sequential consistency (A³); then consensus without
 # clustering (the paper's formula over all K samples, and the released code's Mahalanobis
@@ -236,7 +237,7 @@ def _check_common(owner: str, text: str, options: dict[str, Any]) -> None:
 
 
 def _rtc(text: str, h: int | None = None) -> dict[str, Any]:
-    """`{"horizon", "inpainting", "max_guidance", "num_steps"}` of `rtc:L[:FIELD=VALUE…]`; L is
+    """`{"horizon", "inpainting", "max_guidance", "overlap", "num_steps"}` of `rtc:L[:FIELD=VALUE…]`; L is
     checked against the policy's H when `h` is given."""
     _, *rest = text.split(":")
     value = rest.pop(0) if rest else ""
@@ -247,6 +248,8 @@ def _rtc(text: str, h: int | None = None) -> dict[str, Any]:
     if options["inpainting"] not in INPAINTINGS:
         raise ValueError(f"rtc: inpainting must be one of {', '.join(INPAINTINGS)}, got "
                          f"{options['inpainting']!r} in {text!r}")
+    if options["overlap"] not in OVERLAPS:
+        raise ValueError(f"rtc: overlap must be one of {', '.join(OVERLAPS)}, got {options['overlap']!r} in {text!r}")
     if options["num_steps"] < 1 or not (math.isfinite(options["max_guidance"]) and options["max_guidance"] > 0):
         raise ValueError(f"{text!r}: rtc needs num_steps ≥ 1 and a finite max_guidance > 0")
     return {"horizon": int(value), **options}
