@@ -21,6 +21,9 @@
 # file). A warm machine keeps the work folder between calls, so the files measured by an earlier call
 # are kept; on a fresh machine the copies of benchmarks/results/ that travel with the checkout start
 # it, so unpack each call's archive there before the next call if the machine may have gone back.
+#   delay       success against inference delay (benchmarks/delay.py): fixed:L, rtc:L and A³ at d = 0, 1,
+#               2, 4 on the contact tasks and their dynamic variants, 1000 episodes, one process per
+#               (task, d) at once; untimed; files already in the work folder are kept.
 #   train       the bundled policies, one process per policy at once (each nominal task and `multi`):
 #               EPISODES expert episodes (default 2000) a task, STEPS optimiser steps (default 30000; multi twice that) at
 #               batch BATCH (default 512); the exported policies go to WORK/checkpoints/<name>/ with training.json.
@@ -30,8 +33,8 @@
 # returns few files and refuses names with '+', which results files have); unpack it here and
 # rebuild the tables with main_table.py --table-only / ablation.py --tasks "" --out DIR.
 source benchmarks/gpu_env.sh
-PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|baselines|perf|torch OUT [SECONDS]}
-OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|baselines|perf|torch OUT [SECONDS]}
+PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|baselines|perf|torch|delay OUT [SECONDS]}
+OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|baselines|perf|torch|delay OUT [SECONDS]}
 END=$((SECONDS + ${3:-560}))
 WORK=/tmp/a3_gpu_results
 SIZES="1 8 64 512 4096 16384 32768"
@@ -195,7 +198,18 @@ determinism)
     python3 benchmarks/reproducibility.py "$WORK/determinism/${mode}"_[12]/stack__a3.json --out "$WORK/determinism/$mode.json"
   done
   python3 benchmarks/reproducibility.py "$WORK"/determinism/{default,deterministic}_1/stack__a3.json ;;
-*) echo "unknown phase $PHASE (train, paper, tables, throughput, scale, ablation, sweep, determinism, baselines, perf, torch)"; exit 2 ;;
+delay)
+  export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.03
+  for task in pick_place stack peg_insert pick_place_dynamic stack_dynamic peg_insert_dynamic; do
+    for d in 0 1 2 4; do
+      timeout "$(left $((END - 30)))" python3 benchmarks/delay.py --tasks "$task" --delays "$d" --episodes "$EVAL_EPISODES" \
+        --no-timing --out "$WORK/delay" > "$WORK/logs/delay_${task}_$d.log" 2>&1 &
+    done
+  done
+  wait_packing
+  python3 benchmarks/delay.py --tasks "" --out "$WORK/delay" > /dev/null
+  ls "$WORK/delay" | wc -l ;;
+*) echo "unknown phase $PHASE (train, paper, tables, throughput, scale, ablation, sweep, determinism, baselines, perf, torch, delay)"; exit 2 ;;
 esac
 pack
 echo "$PHASE done with $(left) s left"
