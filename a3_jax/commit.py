@@ -54,7 +54,9 @@ def check_config(policy: FlowPolicy, config: A3Config, verifier: FlowPolicy | No
     What `commit` checks of its static arguments, callable before anything is traced (the strategy
     grammar calls it when it parses a name): positive int H and A, horizon bounds within 1 … H,
     continuous dims left after the gripper's, one `action_scale` entry per action dim, a verifier
-    of the same chunk shape, and a calibrated scale where `mode_scale="policy"` asks for one.
+    of the same chunk shape, a policy that can quantise itself where `verifier_bits` asks for it
+    (and no verifier is given: a given one wins), and a calibrated scale where `mode_scale="policy"`
+    asks for one.
 
     Raises:
       ValueError: naming the setting and the policy's value it conflicts with.
@@ -72,6 +74,10 @@ def check_config(policy: FlowPolicy, config: A3Config, verifier: FlowPolicy | No
                          f"A={a} with gripper_dims={config.gripper_dims}")
     if verifier is not None and (verifier.horizon, verifier.action_dim) != (h, a):
         raise ValueError(f"verifier chunk shape {(verifier.horizon, verifier.action_dim)} != policy's {(h, a)}")
+    if config.verifier_bits and verifier is None and not callable(getattr(policy, "quantized", None)):
+        raise ValueError(f"verifier_bits={config.verifier_bits} needs a policy with `quantized(bits)` (a "
+                         "FlaxPolicy over a module with a quant_bits field, e.g. the bundled action expert); "
+                         "for another policy pass commit(..., verifier=...) yourself")
     if config.consensus == "mode":
         mode_scale(policy, config)
     return max_horizon
@@ -145,7 +151,8 @@ def commit(params: Any, obs: Any, key: Array, *, policy: FlowPolicy, config: A3C
       key: a PRNG key; same key, same decision.
       policy: a `FlowPolicy` (static).
       config: an `A3Config` (static).
-      verifier: optional second policy for stage 4 (static; its own `encode` is called once).
+      verifier: optional second policy for stage 4 (static; its own `encode` is called once). None
+        with `config.verifier_bits`: `policy.quantized(config.verifier_bits)`.
       verifier_params: optional verifier parameters (e.g. quantised weights). With no `verifier`,
         stage 4 runs `policy.velocity` with these on the same context, so `encode` runs once.
       frozen: beyond the paper, A³ under inference delay: the d actions that execute while this
@@ -183,6 +190,8 @@ def commit(params: Any, obs: Any, key: Array, *, policy: FlowPolicy, config: A3C
         mode = cluster.mahalanobis_consensus(states)
     draft = chunks[mode.draft_index]
 
+    if verifier is None and config.verifier_bits:
+        verifier = policy.quantized(config.verifier_bits)  # `_check_call` checked it exists
     v_policy = policy if verifier is None else verifier
     v_params = params if verifier_params is None else verifier_params
     v_ctx = ctx if verifier is None else verifier.encode(v_params, obs)

@@ -13,7 +13,7 @@ from a3_jax import cluster, integrate, verify
 CONSENSUS = ("mode", "mahalanobis")
 MODE_SCALES = ("auto", "policy", "decision", "fixed")
 _INTS = ("num_samples", "num_steps", "verify_steps", "window", "gripper_dims", "min_horizon",
-         "suffix_rounds")
+         "suffix_rounds", "verifier_bits")
 _REALS = ("temperature", "cluster_threshold", "distance_scale", "delta_scale", "max_guidance")
 _STRS = ("cluster_method", "mode_scale", "medoid", "rotation", "consensus", "verification",
          "inpainting", "checks")
@@ -92,6 +92,10 @@ class A3Config:
       max_guidance: β, the clip on the guidance weight of `"guided"` (RTC's default 5).
       unroll: unroll both Euler loops into straight-line code (fewer kernel launches on a GPU,
         longer compiles; results are identical).
+      verifier_bits: 0 (default): stage 4 runs the policy itself. 2 … 16: it runs the policy with
+        every linear layer's weights and inputs rounded to that many bits (`policy.quantized(bits)`,
+        `a3_jax.quantize`; simulated, its own `encode`), the paper's W4A4 verifier at 4. The
+        candidates are always the full-precision policy's.
     """
 
     num_samples: int = 8
@@ -120,6 +124,7 @@ class A3Config:
     inpainting: str = "hard"
     max_guidance: float = 5.0
     unroll: bool = False
+    verifier_bits: int = 0
 
     def __post_init__(self):
         problem = _type_problem(self)
@@ -160,6 +165,8 @@ class A3Config:
              f"inpainting must be one of {verify.INPAINTINGS}, got {self.inpainting!r}"),
             (self.max_guidance > 0, f"max_guidance must be > 0, got {self.max_guidance}"),
             (self.suffix_rounds >= 0, f"suffix_rounds must be ≥ 0, got {self.suffix_rounds}"),
+            (self.verifier_bits == 0 or 2 <= self.verifier_bits <= 16,
+             f"verifier_bits must be 0 (off) or in 2…16, got {self.verifier_bits}"),
             (self.suffix_rounds == 0 or (self.verification == "paper" and self.checks == "both"
                                          and not self.bonus_action),
              "suffix_rounds needs verification='paper', checks='both' and no bonus_action (the "
@@ -175,7 +182,8 @@ class A3Config:
     @classmethod
     def paper(cls, **overrides) -> "A3Config":
         """The paper read literally: fixed ε = 1, τ = 2 in D̄ units (σ² per step; the paper gives no
-        values), the paper's medoid, hard-replacement verification with 5 steps."""
+        values), the paper's medoid, hard-replacement verification with 5 steps. Its verifier is
+        the full-precision policy: the paper's W4A4 verifier is `verifier_bits=4`."""
         return cls(**{"mode_scale": "fixed", "cluster_threshold": 1.0, "temperature": 2.0,
                       "medoid": "paper", **overrides})
 

@@ -125,8 +125,9 @@ class FlaxPolicy(_ModuleAdapter):
     named (so strategies discover them with `hasattr`): `attention(params, ctx, x_t, t) -> (heads,
     H, H)` (`attention_method`), `horizon_velocities(params, ctx, x_t, t)` (`horizons_method`, a
     Mixture-of-Horizons model) and `discrete_actions(params, obs)` (`discrete_method`, a model with
-    a discrete action head). Params are a `PolicyParams`. A π0/openpi-style model plugs in the same
-    way: its VLM prefix KV cache is the context and its action expert is `velocity`.
+    a discrete action head), and `quantized(bits) -> FlaxPolicy` when the module has a `quant_bits`
+    field (`A3Config.verifier_bits`). Params are a `PolicyParams`. A π0/openpi-style model plugs in
+    the same way: its VLM prefix KV cache is the context and its action expert is `velocity`.
     """
 
     module: nn.Module
@@ -142,6 +143,16 @@ class FlaxPolicy(_ModuleAdapter):
 
     def _apply(self, params: PolicyParams, method: str, *args) -> Any:
         return self.module.apply(params.variables, *args, method=method)
+
+    def __getattr__(self, name: str):
+        # `quantized(bits)`, only for a module with a `quant_bits` field (the bundled ActionExpert):
+        # the same policy with its linear layers quantised, A3Config.verifier_bits's verifier.
+        module = self.__dict__.get("module")
+        if name == "quantized" and "quant_bits" in getattr(type(module), "__dataclass_fields__", {}):
+            def quantized(bits: int) -> "FlaxPolicy":
+                return dataclasses.replace(self, module=module.clone(quant_bits=bits))
+            return quantized
+        return super().__getattr__(name)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -37,6 +37,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from a3_jax import quantize
 from a3_jax.models import bins
 from a3_jax.models.config import ModelConfig
 
@@ -75,6 +76,11 @@ def time_embedding(t: Array, width: int, min_period: float = 4e-3, max_period: f
     return jnp.concatenate([jnp.sin(angle), jnp.cos(angle)])
 
 
+def _dot_general(bits: int):
+    """The linear layers' `dot_general`: `lax.dot_general` (None, flax's default) or quantised."""
+    return quantize.dot_general(bits) if bits else None
+
+
 def _modulate(x: Array, shift: Array, scale: Array) -> Array:
     return x * (1.0 + scale) + shift
 
@@ -88,22 +94,24 @@ class ActionBlock(nn.Module):
 
     Returns the updated tokens (the scan carry) and the attention logits of the action queries,
     `(heads, H, P+1+H)`. `key_mask` `(H,)` bool, when given, hides the action keys where it is False
-    (a Mixture-of-Horizons branch); None attends to every key.
+    (a Mixture-of-Horizons branch); None attends to every key. `quant_bits`: as `ActionExpert`'s.
     """
 
     config: ModelConfig
+    quant_bits: int = 0
 
     @nn.compact
     def __call__(self, x: Array, prefix_k: Array, prefix_v: Array, modulation: Array,
                  key_mask: Array | None = None):
         cfg = self.config
         dtype = jnp.dtype(cfg.dtype)
+        dot = _dot_general(self.quant_bits)
         table = self.param("modulation", nn.initializers.zeros, (6, cfg.width), jnp.float32)
         shift_a, scale_a, gate_a, shift_m, scale_m, gate_m = (modulation + table).astype(dtype)
 
         h = _modulate(nn.LayerNorm(use_scale=False, use_bias=False, dtype=dtype)(x),
                       shift_a, scale_a)
-        qkv = nn.DenseGeneral((3, cfg.heads, cfg.head_dim), dtype=dtype, name="qkv")(h)
+        qkv = nn.DenseGeneral((3, cfg.heads, cfg.head_dim), dtype=dtype, dot_general=dot, name="qkv")(h)
         q, k, v = qkv[:, 0], qkv[:, 1], qkv[:, 2]                       # (H, heads, hd)
         k = jnp.concatenate([prefix_k, k], axis=0)                       # (S + H, heads, hd)
         v = jnp.concatenate([prefix_v, v], axis=0)
@@ -114,13 +122,13 @@ class ActionBlock(nn.Module):
             logits = jnp.where(visible, logits, -jnp.inf)
         weights = jax.nn.softmax(logits, axis=-1).astype(dtype)
         attended = jnp.einsum("hqk,khd->qhd", weights, v)
-        out = nn.DenseGeneral(cfg.width, axis=(-2, -1), dtype=dtype, name="out")(attended)
+        out = nn.DenseGeneral(cfg.width, axis=(-2, -1), dtype=dtype, dot_general=dot, name="out")(attended)
         x = x + gate_a * out
 
         h = _modulate(nn.LayerNorm(use_scale=False, use_bias=False, dtype=dtype)(x),
                       shift_m, scale_m)
-        h = nn.Dense(cfg.mlp_ratio * cfg.width, dtype=dtype, name="mlp_in")(h)
-        h = nn.Dense(cfg.width, dtype=dtype, name="mlp_out")(nn.gelu(h))
+        h = nn.Dense(cfg.mlp_ratio * cfg.width, dtype=dtype, dot_general=dot, name="mlp_in")(h)
+        h = nn.Dense(cfg.width, dtype=dtype, dot_general=dot, name="mlp_out")(nn.gelu(h))
         return x + gate_m * h, logits
 
 
@@ -129,49 +137,56 @@ class ActionExpert(nn.Module):
 
     Variables: `params` (trainable) and `obs_stats` (`mean`, `std`: (num_tasks, obs_dim) float32, the
     observation normalisation, set from the training data and never trained).
+
+    `quant_bits` (0: off): every linear layer's weights and inputs rounded to that many bits
+    (`a3_jax.quantize`, simulated), the paper's W4A4 verifier at 4; the same variables, so a
+    checkpoint's params run either way. Attention's own products stay in the computation dtype.
     """
 
     config: ModelConfig
+    quant_bits: int = 0
 
     def setup(self):
         cfg = self.config.validate()
         dtype = jnp.dtype(cfg.dtype)
+        dot = _dot_general(self.quant_bits)
         self.obs_mean = self.variable(OBS_STATS, "mean", jnp.zeros, (cfg.num_tasks, cfg.obs_dim),
                                       jnp.float32)
         self.obs_std = self.variable(OBS_STATS, "std", jnp.ones, (cfg.num_tasks, cfg.obs_dim),
                                      jnp.float32)
         # Prefix stream.
-        self.state_in = nn.Dense(cfg.width, dtype=dtype)
-        self.state_hidden = nn.Dense(cfg.width, dtype=dtype)
-        self.state_out = nn.Dense(cfg.prefix_tokens * cfg.width, dtype=dtype)
+        self.state_in = nn.Dense(cfg.width, dtype=dtype, dot_general=dot)
+        self.state_hidden = nn.Dense(cfg.width, dtype=dtype, dot_general=dot)
+        self.state_out = nn.Dense(cfg.prefix_tokens * cfg.width, dtype=dtype, dot_general=dot)
         self.task_embedding = nn.Embed(cfg.num_tasks, cfg.width, dtype=dtype,
                                        embedding_init=nn.initializers.normal(0.02))
         self.prefix_position = self.param("prefix_position", nn.initializers.normal(0.02),
                                           (cfg.prefix_length, cfg.width), jnp.float32)
         self.prefix_norm = nn.LayerNorm(dtype=dtype)
-        self.prefix_kv = nn.DenseGeneral((cfg.depth, 2, cfg.heads, cfg.head_dim), dtype=dtype)
+        self.prefix_kv = nn.DenseGeneral((cfg.depth, 2, cfg.heads, cfg.head_dim), dtype=dtype,
+                                         dot_general=dot)
         # Action stream.
-        self.action_in = nn.Dense(cfg.width, dtype=dtype)
+        self.action_in = nn.Dense(cfg.width, dtype=dtype, dot_general=dot)
         self.action_position = self.param("action_position", nn.initializers.normal(0.02),
                                           (cfg.horizon, cfg.width), jnp.float32)
-        self.time_in = nn.Dense(cfg.width, dtype=dtype)
-        self.time_hidden = nn.Dense(cfg.width, dtype=dtype)
-        self.time_modulation = nn.Dense(6 * cfg.width, kernel_init=nn.initializers.zeros)
-        self.final_modulation = nn.Dense(2 * cfg.width, kernel_init=nn.initializers.zeros)
+        self.time_in = nn.Dense(cfg.width, dtype=dtype, dot_general=dot)
+        self.time_hidden = nn.Dense(cfg.width, dtype=dtype, dot_general=dot)
+        self.time_modulation = nn.Dense(6 * cfg.width, kernel_init=nn.initializers.zeros, dot_general=dot)
+        self.final_modulation = nn.Dense(2 * cfg.width, kernel_init=nn.initializers.zeros, dot_general=dot)
         self.blocks = nn.scan(ActionBlock, variable_axes={"params": 0},
                               split_rngs={"params": True},
                               in_axes=(0, 0, nn.broadcast, nn.broadcast), length=cfg.depth,
-                              unroll=cfg.depth if cfg.unroll_depth else 1)(cfg)
+                              unroll=cfg.depth if cfg.unroll_depth else 1)(cfg, self.quant_bits)
         self.final_norm = nn.LayerNorm(use_scale=False, use_bias=False, dtype=dtype)
-        self.action_out = nn.Dense(cfg.action_dim, dtype=jnp.float32)
+        self.action_out = nn.Dense(cfg.action_dim, dtype=jnp.float32, dot_general=dot)
         if cfg.horizons:
-            self.horizon_gate = nn.Dense(1, dtype=jnp.float32)
+            self.horizon_gate = nn.Dense(1, dtype=jnp.float32, dot_general=dot)
         if cfg.action_bins:
-            self.discrete_in = nn.Dense(cfg.width, dtype=dtype)
+            self.discrete_in = nn.Dense(cfg.width, dtype=dtype, dot_general=dot)
             self.discrete_position = self.param("discrete_position", nn.initializers.normal(0.02),
                                                 (cfg.horizon, cfg.width), jnp.float32)
-            self.discrete_hidden = nn.Dense(cfg.width, dtype=dtype)
-            self.discrete_out = nn.Dense(cfg.action_dim * cfg.action_bins, dtype=jnp.float32)
+            self.discrete_hidden = nn.Dense(cfg.width, dtype=dtype, dot_general=dot)
+            self.discrete_out = nn.Dense(cfg.action_dim * cfg.action_bins, dtype=jnp.float32, dot_general=dot)
 
     def normalize_obs(self, obs: dict) -> tuple[Array, Array]:
         """Normalises the state with its task's statistics (zero-padded to `obs_dim` first if the
