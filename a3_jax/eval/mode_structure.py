@@ -6,12 +6,14 @@ decisions' labels; `along_expert` makes those decisions on the states the expert
 a bundled policy was trained on), with the task's bundled policy.
 """
 
+from typing import Callable
+
 import jax
 import numpy as np
 
 from a3_jax import strategies
 from a3_jax.envs import experts
-from a3_jax.eval.tasks import load_task
+from a3_jax.eval.tasks import TaskSetup, load_task
 
 
 def cluster_statistics(labels: np.ndarray, draft_index: np.ndarray, horizons: np.ndarray) -> dict:
@@ -45,6 +47,23 @@ def cluster_statistics(labels: np.ndarray, draft_index: np.ndarray, horizons: np
             "mean_dominant_size": mean(dominant), "mean_horizon": mean(horizons)}
 
 
+def expert_decisions(setup: TaskSetup, decide: Callable, episodes: int, steps: int, every: int,
+                     seed: int = 0) -> list:
+    """`decide(obs (B, …), keys (B,))`'s outputs every `every` control steps of `episodes` expert
+    rollouts of the task `setup` (`steps` long), in time order: decisions on the states the scripted
+    expert visits (those the task's bundled policy was trained on)."""
+    expert = jax.jit(jax.vmap(experts.make(setup.env)))
+    step = jax.jit(jax.vmap(setup.env.step))
+    key = jax.random.key(seed)
+    states = jax.jit(jax.vmap(setup.env.reset))(jax.random.split(jax.random.fold_in(key, 0), episodes))
+    out = []
+    for t in range(steps):
+        if t % every == 0:
+            out.append(decide(states.obs, jax.random.split(jax.random.fold_in(key, 1 + t), episodes)))
+        states = step(states, expert(states, jax.random.split(jax.random.fold_in(key, 10_000 + t), episodes)))
+    return out
+
+
 def along_expert(task: str, spec: str, episodes: int, steps: int, every: int, seed: int = 0) -> dict:
     """`cluster_statistics` of the A³ variant `spec`'s decisions every `every` control steps of
     `episodes` expert rollouts of `task` (`steps` long), with the task's bundled policy."""
@@ -52,18 +71,12 @@ def along_expert(task: str, spec: str, episodes: int, steps: int, every: int, se
     strategy = strategies.parse(spec, setup.policy)
     if not hasattr(strategy, "config"):
         raise ValueError(f"{spec!r} is not an A³ strategy")
-    expert = jax.jit(jax.vmap(experts.make(setup.env)))
-    step = jax.jit(jax.vmap(setup.env.step))
     plan = jax.jit(jax.vmap(lambda obs, key: strategy.plan(setup.params, setup.observe(obs), key, ())[0]))
-    key = jax.random.key(seed)
-    states = jax.jit(jax.vmap(setup.env.reset))(jax.random.split(jax.random.fold_in(key, 0), episodes))
-    labels, drafts, horizons = [], [], []
-    for t in range(steps):
-        if t % every == 0:
-            decision = plan(states.obs, jax.random.split(jax.random.fold_in(key, 1 + t), episodes))
-            labels.append(np.asarray(decision.info.labels))
-            drafts.append(np.asarray(decision.info.draft_index))
-            horizons.append(np.asarray(decision.horizon))
-        states = step(states, expert(states, jax.random.split(jax.random.fold_in(key, 10_000 + t), episodes)))
+
+    def decide(obs, keys):
+        d = plan(obs, keys)
+        return np.asarray(d.info.labels), np.asarray(d.info.draft_index), np.asarray(d.horizon)
+
+    labels, drafts, horizons = zip(*expert_decisions(setup, decide, episodes, steps, every, seed))
     return {"task": task, "spec": spec, **cluster_statistics(np.concatenate(labels), np.concatenate(drafts),
                                                             np.concatenate(horizons))}
