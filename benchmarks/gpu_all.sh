@@ -156,7 +156,7 @@ baselines)
   evaluate_wave "$NOMINAL" "$BASELINE_SPECS" baselines
   while [ "$(jobs -r | wc -l)" -gt 8 ]; do sleep 10; pack; done
   evaluate_wave "$TASKS" "$BASELINE_SPECS" baselines
-  evaluate_wave "$NOMINAL" "a3:delta_scale=1.5 a3:delta_scale=2"
+  evaluate_wave "$NOMINAL" "a3:delta_scale=1.5 a3:delta_scale=2 a3:verifier_bits=4"
   wait_packing
   python3 benchmarks/baselines.py --out "$WORK/baselines" --specs "a3,${BASELINE_SPECS// /,}" > /dev/null
   ls "$WORK/baselines" | wc -l ;;
