@@ -12,7 +12,8 @@
 #               --xla_gpu_deterministic_ops (four processes at once).
 #   ablation    the released options of the authors' code, one at a time, on push and stack (1000 episodes).
 #   baselines   every commitment rule (BASELINE_SPECS) on every task at 1000 episodes beside the main
-#               table's grid and A³ (benchmarks/baselines.py builds baselines.md), then A³ at wider δ.
+#               table's grid and A³ (benchmarks/baselines.py builds baselines.md), then A³ at wider δ
+#               and with the paper's W4A4 verifier.
 #   perf        timed, the device to itself: a3_jax's decision under its compile variants, the card's
 #               rates and a kernel profile (benchmarks/perf.py), large preset, H = 10, 20, 50, K = 8.
 #   torch       timed: its PyTorch peer (benchmarks/torch_reference.py: eager, torch.compile, CUDA
