@@ -149,15 +149,16 @@ sweep)
 baselines)
   # Every method on the main table's episodes (untimed, one process per task and method at once), beside
   # its fixed grid and A³ (same seed, same episodes: copied from benchmarks/results/main_table_gpu/);
-  # the nominal tasks first, then the dynamic ones; then A³ at two wider thresholds into the sweep.
+  # first A³ at two wider thresholds and with the W4A4 verifier into the sweep (issue #13's open
+  # question), then the nominal tasks, then the dynamic ones.
   mkdir -p "$WORK/baselines"
   cp -n benchmarks/results/main_table_gpu/*__fixed-grid.json benchmarks/results/main_table_gpu/*__a3.json "$WORK/baselines/"
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.03
+  evaluate_wave "$NOMINAL" "a3:delta_scale=1.5 a3:delta_scale=2 a3:verifier_bits=4"
   evaluate_wave push "bid:weak=push_weak" baselines
   evaluate_wave "$NOMINAL" "$BASELINE_SPECS" baselines
   while [ "$(jobs -r | wc -l)" -gt 8 ]; do sleep 10; pack; done
   evaluate_wave "$TASKS" "$BASELINE_SPECS" baselines
-  evaluate_wave "$NOMINAL" "a3:delta_scale=1.5 a3:delta_scale=2 a3:verifier_bits=4"
   wait_packing
   python3 benchmarks/baselines.py --out "$WORK/baselines" --specs "a3,${BASELINE_SPECS// /,}" > /dev/null
   ls "$WORK/baselines" | wc -l ;;
