@@ -220,7 +220,7 @@ def decision_noises(key: jax.Array, config: A3Config, horizon: int, action_dim: 
     sample_key, verify_key = jax.random.split(key)
     sample = jax.random.normal(sample_key, (config.num_samples, horizon, action_dim))
     verify = jax.random.normal(verify_key, (2 * horizon, horizon, action_dim))
-    return np.asarray(sample), np.asarray(verify)
+    return np.array(sample), np.array(verify)
 
 
 def make_decision(model: TorchActionExpert, config: A3Config, scale: float | None,
@@ -377,7 +377,7 @@ def velocity_error(cfg: ModelConfig, policy, params: PolicyParams, model: TorchA
         params, policy.encode(params, o), xx, t))(x))
     worst = 0.0
     for i, obs in enumerate(random_observations(cfg, count, seed)):
-        x = np.asarray(jax.random.normal(jax.random.key(seed + i), (8, cfg.horizon, cfg.action_dim)))
+        x = np.array(jax.random.normal(jax.random.key(seed + i), (8, cfg.horizon, cfg.action_dim)))
         t = np.float32((i + 0.5) / count)
         want = np.asarray(vel(obs, x, t))
         with torch.no_grad():
@@ -387,7 +387,7 @@ def velocity_error(cfg: ModelConfig, policy, params: PolicyParams, model: TorchA
 
 
 def _torch_obs(obs: dict, device: str = "cpu") -> tuple[torch.Tensor, torch.Tensor]:
-    return (torch.from_numpy(np.asarray(obs["state"])).to(device),
+    return (torch.from_numpy(np.array(obs["state"])).to(device),
             torch.tensor(int(obs["task"]), device=device))
 
 
