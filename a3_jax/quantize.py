@@ -23,6 +23,11 @@ import jax.numpy as jnp
 Array = jax.Array
 
 
+def _check_bits(bits) -> None:
+    if not (isinstance(bits, int) and 2 <= bits <= 16):
+        raise ValueError(f"bits must be an int in 2…16, got {bits!r}")
+
+
 def fake_quantize(x: Array, bits: int, axes: Sequence[int]) -> Array:
     """`x` rounded to `bits`-bit symmetric integers and scaled back, one scale per slice.
 
@@ -34,8 +39,7 @@ def fake_quantize(x: Array, bits: int, axes: Sequence[int]) -> Array:
     Returns:
       An array like `x` (same dtype), every slice a multiple of its scale; all-zero slices stay 0.
     """
-    if not (isinstance(bits, int) and 2 <= bits <= 16):
-        raise ValueError(f"bits must be an int in 2…16, got {bits!r}")
+    _check_bits(bits)
     levels = float(2 ** (bits - 1) - 1)
     wide = x.astype(jnp.float32)
     peak = jnp.max(jnp.abs(wide), axis=tuple(axes), keepdims=True)
@@ -46,8 +50,7 @@ def fake_quantize(x: Array, bits: int, axes: Sequence[int]) -> Array:
 def dot_general(bits: int):
     """A `lax.dot_general` whose operands are first rounded to `bits` bits (`fake_quantize`): each row
     of the left operand and each output column of the right one over the contracted dimensions."""
-    if not (isinstance(bits, int) and 2 <= bits <= 16):
-        raise ValueError(f"bits must be an int in 2…16, got {bits!r}")
+    _check_bits(bits)
 
     def quantized(lhs, rhs, dimension_numbers, precision=None, preferred_element_type=None, **kwargs):
         (lhs_contract, rhs_contract), _ = dimension_numbers
