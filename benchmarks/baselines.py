@@ -2,6 +2,7 @@
 
     python benchmarks/baselines.py --out benchmarks/results/baselines \
         --specs a3,ensemble,autohorizon,bid:weak=none,a3:checks=invariance,a3:cluster_method=none
+    python benchmarks/baselines.py --out benchmarks/results/metaworld --tasks mt10 --specs ...   # MetaWorld
 
 Reads the results files under `--out` (one per task and strategy, `TASK__SPEC.json`, as
 `a3 eval --task TASK --strategy SPEC --out DIR` and `bash benchmarks/gpu_all.sh baselines` write
@@ -27,11 +28,19 @@ def main() -> None:
     parser.add_argument("--out", required=True, help="directory of the results files")
     parser.add_argument("--specs", default=SPECS, help=f"the methods besides the fixed grid (default {SPECS})")
     parser.add_argument("--a3", default="a3", help="the reference every method is judged against")
+    parser.add_argument("--tasks", default=None,
+                        help="comma-separated tasks in table order, mt10 for MetaWorld's ten (default: the "
+                             "MJX suite's)")
     args = parser.parse_args()
     specs, out = args.specs.split(","), Path(args.out)
     if args.a3 not in specs:
         parser.error(f"--a3 {args.a3!r} must be one of --specs")
-    per_task, info = results_present(out, ["fixed-grid", *specs])
+    tasks = None
+    if args.tasks:
+        from a3_jax.metaworld.tasks import MT10_NAME, PREFIX, expand
+
+        tasks = [PREFIX + n for n in expand(MT10_NAME)] if args.tasks == MT10_NAME else args.tasks.split(",")
+    per_task, info = results_present(out, ["fixed-grid", *specs], tasks)
     if not per_task:
         raise SystemExit(f"no task under {out} has results for the fixed grid and every one of {specs}")
     summaries = tables.baselines_summaries(per_task, info, specs, args.a3)

@@ -18,8 +18,8 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
-from a3_jax.eval import results, tables
-from a3_jax.eval.run import merged_meta, results_paths
+from a3_jax.eval import tables
+from a3_jax.eval.run import results_paths, results_present
 from a3_jax.metaworld import MT10, qualified
 from a3_jax.eval.metaworld import DEFAULT_POLICY, evaluate_metaworld
 
@@ -32,6 +32,9 @@ def main() -> None:
                         help="episodes' seed (default 1000: goals other than seed 0's, the demonstrations')")
     parser.add_argument("--policy", default=DEFAULT_POLICY)
     parser.add_argument("--a3", default="a3", help="the A³ strategy of the table")
+    parser.add_argument("--baselines", default="",
+                        help="comma-separated strategies also evaluated, on the same episodes, into a file "
+                             "of their own per task (for benchmarks/baselines.py --tasks mt10); default none")
     parser.add_argument("--workers", type=int, default=os.cpu_count())
     parser.add_argument("--out", default="benchmarks/results/metaworld")
     parser.add_argument("--table-only", action="store_true", help="evaluate nothing; build the table")
@@ -39,24 +42,19 @@ def main() -> None:
     args = parser.parse_args()
     out, specs = Path(args.out), ["fixed-grid", args.a3]
     tasks = [qualified(t) for t in args.tasks.split(",")]
-    for task in [] if args.table_only else tasks:
-        if all(p.exists() for p in results_paths(out, task, specs)):
+    groups = [specs] + ([args.baselines.split(",")] if args.baselines else [])
+    for task, group in [] if args.table_only else [(t, g) for g in groups for t in tasks]:
+        if all(p.exists() for p in results_paths(out, task, group)):
             continue
         start = time.perf_counter()
-        evaluate_metaworld([task], specs, episodes=args.episodes, seed=args.seed, policy=args.policy,
+        evaluate_metaworld([task], group, episodes=args.episodes, seed=args.seed, policy=args.policy,
                            num_workers=args.workers, out_dir=out, progress=tqdm.write,
                            progress_bar=not args.no_progress)
-        tqdm.write(f"{task}: {time.perf_counter() - start:.0f} s")
-    per_task, metas = {}, {}
-    for task in tasks:
-        paths = results_paths(out, task, specs)
-        if all(p.exists() for p in paths):
-            files = [results.read(p) for p in paths]
-            per_task[task] = [row for f in files for row in f["rows"]]
-            metas[task] = files[0]["meta"]
+        tqdm.write(f"{task} {'+'.join(group)}: {time.perf_counter() - start:.0f} s")
+    per_task, info = results_present(out, specs, tasks)
     if not per_task:
         raise SystemExit(f"no results files for {specs} under {out}")
-    info = {**merged_meta(list(metas.values())), "tasks": metas}
+    metas = info["tasks"]
     text, verdicts = tables.main_table(per_task, info, args.a3, produced_by="python benchmarks/metaworld_table.py")
     workers = " / ".join(sorted({str(m.get("num_workers", "?")) for m in metas.values()}))
     text = text.replace("\n\n|", f"\n\nSimulator: MetaWorld (CPU, {workers} worker processes on "

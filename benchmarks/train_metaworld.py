@@ -3,6 +3,8 @@
     python benchmarks/train_metaworld.py                                     # GPU-size run
     python benchmarks/train_metaworld.py --episodes 50 --steps 6000 --workers 2   # CPU-size run
     python benchmarks/train_metaworld.py --data-root runs/metaworld/data     # DIR/<name>/ datasets
+    python benchmarks/train_metaworld.py --data-root runs/metaworld/data --steps 4000 --batch-size 128 \
+        --until-step 200 --name metaworld_mt10_weak                          # BID's weak policy (5 %)
 
 Runs in the MetaWorld environment (docs/metaworld.md). Demonstrations (`a3_jax.metaworld.collect_demos`:
 successful episodes of each MT10 task's scripted policy with Gaussian noise on its xyz deltas) are
@@ -43,6 +45,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--work", default="runs/metaworld", help="datasets and checkpoints")
     parser.add_argument("--bundle-root", default=str(bundle.bundled_root()),
                         help="where the policy goes (default: the package's checkpoints/)")
+    parser.add_argument("--until-step", type=int,
+                        help="stop at this step and export it: an early checkpoint of the --steps run "
+                             "(BID's weak policy: --until-step 200 --name metaworld_mt10_weak)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
 
@@ -70,11 +75,12 @@ def main(argv: list[str] | None = None) -> int:
         [mw.qualified(n) for n in names], out=work / args.name, steps=steps,
         data_dirs=[data_root / n for n in names], model_preset=args.preset, seed=args.seed,
         batch_size=args.batch_size, horizon=args.horizon, progress=not args.no_progress,
-        policy_dir=pathlib.Path(args.bundle_root) / args.name, record=record)
+        until_step=args.until_step, policy_dir=pathlib.Path(args.bundle_root) / args.name, record=record)
     bundle.declare(str(directory), default_horizon=args.default_horizon)
     bundle.seal(directory)
+    val = metrics["final_val_loss"]  # None when the run stopped before its first validation
     print(f"{args.name}: {metrics['step']} steps, {metrics['num_parameters']} parameters, val loss "
-          f"{metrics['final_val_loss']:.4f} -> {directory}")
+          f"{'n/a' if val is None else f'{val:.4f}'} -> {directory}")
     return 0
 
 

@@ -20,31 +20,59 @@ def results_name(task: str, specs: list[str], perturb: str | None, delay: int = 
 
 
 def results_paths(out_dir: str | Path, task: str, specs: list[str]) -> list[Path]:
-    """The results files holding `task`'s `specs`: the file of all of them together
-    (`TASK__A+B.json`) if it exists, else one file per spec (`TASK__A.json`, `TASK__B.json`, e.g. run
-    as parallel processes). They may not exist."""
-    together = Path(out_dir) / f"{results_name(task, specs, None)}.json"
+    """The results files holding `task`'s `specs` (they may not exist): the file of all of them
+    together (`TASK__A+B.json`) if there is one; else, spec by spec, its own file (`TASK__A.json`,
+    e.g. run as parallel processes), or else another of the task's files that ran it among others
+    (its meta's `strategies`: a group of baselines beside the main table's file), or else the
+    spec's own path, missing."""
+    out = Path(out_dir)
+    together = out / f"{results_name(task, specs, None)}.json"
     if together.exists():
         return [together]
-    return [Path(out_dir) / f"{results_name(task, [spec], None)}.json" for spec in specs]
+    groups = _strategy_groups(out, task)
+    paths = []
+    for spec in specs:
+        own = out / f"{results_name(task, [spec], None)}.json"
+        path = own if own.exists() else next((p for p, ran in groups.items() if spec in ran), own)
+        if path not in paths:
+            paths.append(path)
+    return paths
 
 
-def results_present(out_dir: str | Path, specs: list[str]) -> tuple[dict[str, list[dict]], dict]:
-    """The rows of every task's `specs` under `out_dir` (tasks in registry order), so a table can be
-    built over several runs, and their provenance merged (`merged_meta`).
+def _strategy_groups(out: Path, task: str) -> dict[Path, list[str]]:
+    """Each results file of `task` under `out` without perturbation or delay → its meta's strategies."""
+    stem = f"{results.file_safe(task)}__"
+    groups = {}
+    for path in sorted(out.glob(f"{stem}*.json")):
+        if "__" not in path.stem[len(stem):]:  # a perturbed or delayed run has one more part
+            groups[path] = results.read(path)["meta"].get("strategies") or []
+    return groups
 
-    A task's rows come from its `results_paths`; a task that lacks any of them is left out. The files' metas are returned merged, and each task's own
-    under `info["tasks"][task]` (its policy's `default_horizon` among them).
+
+def results_present(out_dir: str | Path, specs: list[str],
+                    tasks: list[str] | None = None) -> tuple[dict[str, list[dict]], dict]:
+    """The rows of every task's `specs` under `out_dir`, so a table can be built over several runs,
+    and their provenance merged (`merged_meta`).
+
+    `tasks`: the tasks to look for, in table order; None: the MJX suite's, in registry order. A
+    task's rows come from its `results_paths` (a strategy's row found in two files: the first's); a
+    task that lacks any of them is left out. The files' metas are returned merged, and each task's
+    own under `info["tasks"][task]` (its policy's `default_horizon` among them).
     """
-    from a3_jax import envs
+    if tasks is None:
+        from a3_jax import envs
 
+        tasks = envs.names()
     per_task, metas = {}, {}
-    for task in envs.names():
+    for task in tasks:
         paths = results_paths(out_dir, task, specs)
         if not all(path.exists() for path in paths):
             continue
         files = [results.read(path) for path in paths]
-        per_task[task] = [row for f in files for row in f["rows"]]
+        rows = {}
+        for row in (row for f in files for row in f["rows"]):
+            rows.setdefault(row["strategy"], row)
+        per_task[task] = list(rows.values())
         metas[task] = files[0]["meta"]
     info = merged_meta(list(metas.values()))
     info["tasks"] = metas
