@@ -229,6 +229,11 @@ def test_reproducibility_counts_the_episodes_two_runs_disagree_on(tmp_path):
     short = results.write(tmp_path / "short.json", {}, [results.summarize(stats(n=8), named("a3"))])
     with pytest.raises(SystemExit, match="different numbers of episodes"):
         module.compare([str(paths[0]), str(short)])
+    # A setting the second tree names otherwise is compared under the first file's name.
+    spelled = results.write(tmp_path / "spelled.json", {}, [results.summarize(second, named("a3:mode_scale=decision"))])
+    assert module.compare([str(paths[0]), str(spelled)], {"a3": "a3:mode_scale=decision"})["a3"]["differing"] == [0, 2]
+    with pytest.raises(SystemExit, match="no strategy"):
+        module.compare([str(paths[0]), str(spelled)])
 
 
 def crowded_rows(h=10, perturb="noise:0.02"):
