@@ -22,9 +22,9 @@ def results_name(task: str, specs: list[str], perturb: str | None, delay: int = 
 def results_paths(out_dir: str | Path, task: str, specs: list[str]) -> list[Path]:
     """The results files holding `task`'s `specs` (they may not exist): the file of all of them
     together (`TASK__A+B.json`) if there is one; else, spec by spec, its own file (`TASK__A.json`,
-    e.g. run as parallel processes), or else another of the task's files that ran it among others
-    (its meta's `strategies`: a group of baselines beside the main table's file), or else the
-    spec's own path, missing."""
+    e.g. run as parallel processes), or else another of the task's files whose name shows it ran the
+    spec among others (`TASK__C+A.json`: a group of baselines beside the main table's file), or else
+    the spec's own path, missing."""
     out = Path(out_dir)
     together = out / f"{results_name(task, specs, None)}.json"
     if together.exists():
@@ -33,19 +33,21 @@ def results_paths(out_dir: str | Path, task: str, specs: list[str]) -> list[Path
     paths = []
     for spec in specs:
         own = out / f"{results_name(task, [spec], None)}.json"
-        path = own if own.exists() else next((p for p, ran in groups.items() if spec in ran), own)
+        path = own if own.exists() else next((p for p, ran in groups.items() if results.file_safe(spec) in ran), own)
         if path not in paths:
             paths.append(path)
     return paths
 
 
 def _strategy_groups(out: Path, task: str) -> dict[Path, list[str]]:
-    """Each results file of `task` under `out` without perturbation or delay → its meta's strategies."""
+    """Each results file of `task` under `out` without perturbation or delay → the (file-safe)
+    strategy names its name lists."""
     stem = f"{results.file_safe(task)}__"
     groups = {}
     for path in sorted(out.glob(f"{stem}*.json")):
-        if "__" not in path.stem[len(stem):]:  # a perturbed or delayed run has one more part
-            groups[path] = results.read(path)["meta"].get("strategies") or []
+        names = path.stem[len(stem):]
+        if "__" not in names:  # a perturbed or delayed run has one more part
+            groups[path] = names.split("+")
     return groups
 
 
