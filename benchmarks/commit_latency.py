@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from a3_jax import A3Config, cluster, commit, models, normalization
+from a3_jax.models import cost
 from a3_jax.sample import sample_chunks
 from a3_jax.provenance import provenance
 
@@ -58,6 +59,12 @@ def random_weights(preset: str, horizon: int, action_dim: int = 7, obs_dim: int 
     return models.make_policy(config), models.init_params(config, jax.random.key(0)), config
 
 
+def matmul_gflops(m: int, k: int, n: int, repeats: int) -> float:
+    """This device's float32 matrix rate (GFLOP/s) on an (m, k) @ (k, n) product, median of `repeats`."""
+    a, b = jnp.ones((m, k), jnp.float32), jnp.ones((k, n), jnp.float32)
+    return 2 * m * k * n / median_time(jax.jit(jnp.matmul), lambda i: (a, b), repeats) / 1e9
+
+
 def measure(policy, params, config, k: int, num_steps: int, verify_steps: int, repeats: int,
             unroll: bool) -> dict:
     horizon, action_dim, obs_dim = config.horizon, config.action_dim, config.obs_dim
@@ -83,6 +90,12 @@ def measure(policy, params, config, k: int, num_steps: int, verify_steps: int, r
     t_k = median_time(k_samples, lambda i: (obs[i], keys[i]), repeats)
     t_commit = median_time(decide, lambda i: (obs[i], keys[i]), repeats)
     t_cluster = median_time(consensus, lambda i: (states[i],), repeats)
+    # The compute floor: the decision's FLOPs (the architecture's count; XLA's cost analysis counts a
+    # loop body once) at the best float32 rate measured here, a large product's and one the shape of a
+    # verification step's MLP (2H chunks of H tokens).
+    flops = a3.nfe(horizon) * cost.chunk_cost(config)["chunk_flops"]
+    rates = {"1024": matmul_gflops(1024, 1024, 1024, repeats),
+             "verify_mlp": matmul_gflops(2 * horizon * horizon, config.width, config.mlp_ratio * config.width, repeats)}
     return {
         "dtype": config.dtype, "unroll": unroll, "horizon": horizon, "num_samples": k, "num_steps": num_steps,
         "verify_steps": verify_steps, "repeats": repeats, "parameters": models.num_parameters(params),
@@ -91,6 +104,8 @@ def measure(policy, params, config, k: int, num_steps: int, verify_steps: int, r
         "verify_ms_estimate": 1e3 * max(0.0, t_commit - t_k - t_cluster),
         "ratio": t_commit / t_plain,
         "launch_bound_floor": (num_steps + verify_steps) / num_steps,
+        "decision_gflop": flops / 1e9, "matmul_gflops": rates,
+        "compute_floor_ms": flops / max(rates.values()) / 1e6,
     }
 
 
@@ -126,7 +141,8 @@ def main() -> None:
                 rows.append(row)
                 print(f"unroll={int(unroll)} H={h:>2} K={k:>2}: plain {row['plain_ms']:7.2f} ms  "
                       f"K-sample {row['k_samples_ms']:7.2f}  cluster {row['cluster_ms']:6.2f}  "
-                      f"commit {row['commit_ms']:7.2f}  ratio {row['ratio']:.2f}", flush=True)
+                      f"commit {row['commit_ms']:7.2f}  ratio {row['ratio']:.2f}  ({row['decision_gflop']:.2f} "
+                      f"GFLOP: floor {row['compute_floor_ms']:.1f} ms)", flush=True)
     meta = provenance(preset=args.policy or preset)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -41,6 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from a3_jax import A3Config, cluster, commit, models, normalization
+from a3_jax.models import cost
 from a3_jax.provenance import provenance
 from a3_jax.sample import sample_chunks
 
@@ -125,19 +126,10 @@ def card_rates(repeats: int) -> dict:
 
 
 def workload(config: models.ModelConfig, a3: A3Config) -> dict:
-    """The decision's network work counted from the architecture: FLOPs of one chunk evaluation
-    (blocks: 2·H·(4 + 2r)·w² per block for the projections and the MLP of ratio r, 4·H·(S+H)·w for
-    attention; the time path's 10w² weights once per evaluation), the weight bytes a dependent step
-    must stream (every block and time-path weight once, in the computation dtype), and the
-    dependent steps of one decision."""
-    w, h, d, s, r = config.width, config.horizon, config.depth, config.prefix_length, config.mlp_ratio
-    block_weights, time_weights = (4 + 2 * r) * w * w * d, 10 * w * w
-    block = 2 * h * block_weights + 4 * h * (s + h) * w * d
-    time_path = 2 * time_weights
-    return {"chunk_flops": block + time_path, "block_flops": block, "time_path_flops": time_path,
-            "step_weight_bytes": (block_weights + time_weights) * jnp.dtype(config.dtype).itemsize,
-            "dependent_steps": a3.num_steps + a3.verify_steps, "nfe": a3.nfe(h),
-            "sample_batch": a3.num_samples, "verify_batch": 2 * h}
+    """The decision's network work counted from the architecture (`a3_jax.models.cost.chunk_cost`:
+    FLOPs of one chunk evaluation, the weight bytes a dependent step streams) and its dependent steps."""
+    return {**cost.chunk_cost(config), "dependent_steps": a3.num_steps + a3.verify_steps,
+            "nfe": a3.nfe(config.horizon), "sample_batch": a3.num_samples, "verify_batch": 2 * config.horizon}
 
 
 def floor_ms(work: dict, rates: dict, num_steps: int, verify_steps: int) -> float:

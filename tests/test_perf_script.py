@@ -20,6 +20,8 @@ def perf():
 
 
 def test_chunk_flops_match_xla_cost_analysis(perf):
+    from a3_jax.models.cost import chunk_cost
+
     """The architecture count of one chunk evaluation is what XLA counts for the unrolled velocity
     (matmuls dominate; XLA adds the elementwise work, a few per cent at this width)."""
     config = models.preset("small", horizon=8, action_dim=4, obs_dim=6, num_tasks=1, unroll_depth=True)
@@ -27,6 +29,7 @@ def test_chunk_flops_match_xla_cost_analysis(perf):
     ctx = policy.encode(params, models.make_obs(jax.numpy.zeros(6)))
     _, _, cost = perf.compiled(lambda x: policy.velocity(params, ctx, x, 0.5), jax.numpy.zeros((8, 4)))
     work = perf.workload(config, A3Config())
+    assert work["chunk_flops"] == chunk_cost(config)["chunk_flops"]
     assert 0.9 < work["chunk_flops"] / cost["flops"] < 1.1
 
 
