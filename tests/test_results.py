@@ -195,17 +195,19 @@ def test_tables_take_provenance_from_the_results_files_not_the_building_machine(
 def test_a_table_joins_a_group_of_baselines_run_beside_the_main_file(tmp_path):
     from a3_jax.eval.run import results_name, results_paths, results_present
 
-    def write(task, specs, rows, perturb=None):
+    def write(task, specs, rows, perturb=None, date="2026-01-01"):
         path = tmp_path / f"{results_name(task, specs, perturb)}.json"
-        results.write(path, {"strategies": specs, "episodes": 4}, rows, None)
+        results.write(path, {"strategies": specs, "episodes": 4, "date": date}, rows, None)
         return path
 
     main = write("metaworld/reach-v3", ["fixed-grid", "a3"], [{"strategy": "fixed:1"}, {"strategy": "a3"}])
-    group = write("metaworld/reach-v3", ["ensemble", "a3"], [{"strategy": "ensemble"}, {"strategy": "a3", "x": 1}])
+    group = write("metaworld/reach-v3", ["ensemble", "a3"], [{"strategy": "ensemble"}, {"strategy": "a3", "x": 1}],
+                  date="2026-01-02")
     write("metaworld/reach-v3", ["autohorizon"], [{"strategy": "autohorizon"}], perturb="noise-0.02")
     assert results_paths(tmp_path, "metaworld/reach-v3", ["fixed-grid", "a3", "ensemble"]) == [main, group]
-    per_task, _ = results_present(tmp_path, ["fixed-grid", "a3", "ensemble"], ["metaworld/reach-v3"])
+    per_task, info = results_present(tmp_path, ["fixed-grid", "a3", "ensemble"], ["metaworld/reach-v3"])
     assert per_task["metaworld/reach-v3"] == [{"strategy": "fixed:1"}, {"strategy": "a3"}, {"strategy": "ensemble"}]
+    assert info["date"] == "2026-01-01 … 2026-01-02"  # both files' metas merged, not the first's alone
     # A strategy only a perturbed run has is missing: the task is left out, not joined across settings.
     assert results_present(tmp_path, ["a3", "autohorizon"], ["metaworld/reach-v3"])[0] == {}
 

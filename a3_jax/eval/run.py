@@ -58,14 +58,15 @@ def results_present(out_dir: str | Path, specs: list[str],
 
     `tasks`: the tasks to look for, in table order; None: the MJX suite's, in registry order. A
     task's rows come from its `results_paths` (a strategy's row found in two files: the first's); a
-    task that lacks any of them is left out. The files' metas are returned merged, and each task's
-    own under `info["tasks"][task]` (its policy's `default_horizon` among them).
+    task that lacks any of them is left out. Every file's meta is returned merged (a table built from
+    runs of two dates shows both), and each task's first file's under `info["tasks"][task]` (its
+    policy's `default_horizon` among them).
     """
     if tasks is None:
         from a3_jax import envs
 
         tasks = envs.names()
-    per_task, metas = {}, {}
+    per_task, metas, every_meta = {}, {}, []
     for task in tasks:
         paths = results_paths(out_dir, task, specs)
         if not all(path.exists() for path in paths):
@@ -76,7 +77,8 @@ def results_present(out_dir: str | Path, specs: list[str],
             rows.setdefault(row["strategy"], row)
         per_task[task] = list(rows.values())
         metas[task] = files[0]["meta"]
-    info = merged_meta(list(metas.values()))
+        every_meta += [f["meta"] for f in files]
+    info = merged_meta(every_meta)
     info["tasks"] = metas
     return per_task, info
 
