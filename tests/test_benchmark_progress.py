@@ -53,3 +53,26 @@ def test_diagnose_draws_its_bar_over_the_runs_unless_told_not_to(flag, shown, tm
     with pytest.raises(Stopped):
         cli.main(["bench", "diagnose", "--tasks", "reach", "push", "--out", str(tmp_path / "d.json"), *flag])
     assert ("diagnose:   0%" in capsys.readouterr().err) == shown
+
+
+def test_metaworld_table_runs_each_group_once_per_task_and_skips_finished_ones(tmp_path, monkeypatch):
+    """`--baselines` evaluates a second group of strategies on the same episodes, task by task, each
+    into its own file; a (task, group) whose file exists is not run again (the run resumes)."""
+    from a3_jax.eval import metaworld, results, tables
+    from a3_jax.eval.run import results_name
+
+    calls = []
+
+    def record(tasks, specs, **kwargs):
+        calls.append((tasks, specs, kwargs["episodes"], kwargs["seed"]))
+
+    monkeypatch.setattr(metaworld, "evaluate_metaworld", record)
+    done = tmp_path / f"{results_name('metaworld/reach-v3', ['fixed-grid', 'a3'], None)}.json"
+    results.write(done, {"strategies": ["fixed-grid", "a3"]}, [{"strategy": "a3"}], None)
+    monkeypatch.setattr(tables, "main_table", lambda *a, **k: (_ for _ in ()).throw(Stopped()))
+    with pytest.raises(Stopped):  # the table is built from what exists: here reach's one file
+        cli.main(["bench", "metaworld_table", "--tasks", "reach-v3,push-v3", "--episodes", "7",
+                  "--baselines", "ensemble,bid:weak=none", "--out", str(tmp_path), "--no-progress"])
+    assert calls == [(["metaworld/push-v3"], ["fixed-grid", "a3"], 7, 1000),
+                     (["metaworld/reach-v3"], ["ensemble", "bid:weak=none"], 7, 1000),
+                     (["metaworld/push-v3"], ["ensemble", "bid:weak=none"], 7, 1000)]
