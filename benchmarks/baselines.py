@@ -37,9 +37,9 @@ def main() -> None:
         parser.error(f"--a3 {args.a3!r} must be one of --specs")
     tasks = None
     if args.tasks:
-        from a3_jax.metaworld.tasks import MT10_NAME, PREFIX, expand
+        from a3_jax.metaworld.tasks import MT10, MT10_NAME, qualified
 
-        tasks = [PREFIX + n for n in expand(MT10_NAME)] if args.tasks == MT10_NAME else args.tasks.split(",")
+        tasks = [qualified(n) for n in MT10] if args.tasks == MT10_NAME else args.tasks.split(",")
     per_task, info = results_present(out, ["fixed-grid", *specs], tasks)
     if not per_task:
         raise SystemExit(f"no task under {out} has results for the fixed grid and every one of {specs}")

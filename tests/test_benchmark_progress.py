@@ -69,7 +69,10 @@ def test_metaworld_table_runs_each_group_once_per_task_and_skips_finished_ones(t
     monkeypatch.setattr(metaworld, "evaluate_metaworld", record)
     done = tmp_path / f"{results_name('metaworld/reach-v3', ['fixed-grid', 'a3'], None)}.json"
     results.write(done, {"strategies": ["fixed-grid", "a3"]}, [{"strategy": "a3"}], None)
-    monkeypatch.setattr(tables, "main_table", lambda *a, **k: (_ for _ in ()).throw(Stopped()))
+    def stop(*args, **kwargs):
+        raise Stopped()
+
+    monkeypatch.setattr(tables, "main_table", stop)
     with pytest.raises(Stopped):  # the table is built from what exists: here reach's one file
         cli.main(["bench", "metaworld_table", "--tasks", "reach-v3,push-v3", "--episodes", "7",
                   "--baselines", "ensemble,bid:weak=none", "--out", str(tmp_path), "--no-progress"])
