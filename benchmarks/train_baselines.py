@@ -23,7 +23,6 @@ Datasets and training checkpoints stay under `--work` (rerunning resumes there).
 """
 
 import argparse
-import dataclasses
 import pathlib
 import sys
 
@@ -64,12 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     if ref["tasks"] != [args.task]:
         parser.error(f"the reference {reference!r} was trained on {ref['tasks']}, not on [{args.task!r}]")
     config = ref["config"]
-    overrides = {k: v for k, v in (("steps", args.steps), ("batch_size", args.batch_size)) if v is not None}
-    if overrides:
-        steps = overrides.get("steps", config.steps)
-        call = min(config.steps_per_call, steps)
-        config = dataclasses.replace(config, **overrides, steps_per_call=call, eval_every=call,
-                                     checkpoint_every=call, warmup_steps=min(config.warmup_steps, steps // 10))
+    config, overrides = recipe.shortened(config, args.steps, args.batch_size)
     episodes = args.episodes or ref["num_episodes"]
     work, root = pathlib.Path(args.work) / args.task, pathlib.Path(args.bundle_root)
     data_dir = work / "data" / args.task

@@ -4,6 +4,7 @@ change (read from a bundled policy's real training.json), wired to `train_policy
 import dataclasses
 import importlib.util
 import pathlib
+from types import SimpleNamespace
 
 import pytest
 
@@ -73,3 +74,59 @@ def test_script_trains_each_kind_with_the_reference_recipe(tmp_path, monkeypatch
         script.main(["--task", "push", "--kinds", "bid"])
     with pytest.raises(SystemExit):
         script.main(["--task", "reach", "--reference", "push"])
+
+
+def test_shortened_keeps_the_recipe_and_divides_its_periods():
+    config = recipe.reference_recipe(models.info("push")["training"])["config"]
+    assert recipe.shortened(config) == (config, {})
+    short, overrides = recipe.shortened(config, steps=30, batch_size=8)
+    assert overrides == {"steps": 30, "batch_size": 8}
+    assert (short.steps, short.batch_size, short.steps_per_call, short.eval_every, short.checkpoint_every) == (
+        30, 8, 30, 30, 30)
+    assert short.warmup_steps == 3 and short.model == config.model and short.learning_rate == config.learning_rate
+
+
+def test_metaworld_script_trains_a_baseline_of_the_mt10_recipe(tmp_path, monkeypatch):
+    """`train_metaworld.py --baseline KIND`: the bundled MT10 policy's tasks, seed and TrainConfig with
+    the one model option changed, named `metaworld_mt10_KIND`, data compared with the reference's."""
+    spec = importlib.util.spec_from_file_location("train_metaworld", SCRIPT.parent / "train_metaworld.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    ref = recipe.reference_recipe(models.info("metaworld_mt10")["training"])
+    names = [task.split("/")[1] for task in ref["tasks"]]
+    hashes = dict(zip(names, ref["content_hashes"]))
+    for name in names:  # the datasets are read, not collected
+        (tmp_path / "data" / name).mkdir(parents=True)
+        (tmp_path / "data" / name / "meta.json").write_text("{}")
+    monkeypatch.setattr(script.data, "load", lambda path: SimpleNamespace(meta={"num_episodes": 50}, name=path.name))
+    monkeypatch.setattr(script.data, "content_hash", lambda dataset: hashes[dataset.name])
+    calls, declared = [], []
+    monkeypatch.setattr(script.bundle, "declare", lambda path, **kw: declared.append((path, kw)))
+    monkeypatch.setattr(script.bundle, "seal", lambda path: None)
+
+    def train_policy(tasks, **kwargs):
+        calls.append((tasks, kwargs))
+        return kwargs["policy_dir"], {"step": kwargs["config"].steps, "num_parameters": 1, "final_val_loss": 0.5}
+
+    monkeypatch.setattr(recipe, "train_policy", train_policy)
+    argv = ["--data-root", str(tmp_path / "data"), "--bundle-root", str(tmp_path / "bundle"), "--no-progress"]
+    assert script.main(argv + ["--baseline", "moh"]) == 0
+    (tasks, moh), = calls
+    assert tasks == ref["tasks"] and moh["seed"] == ref["seed"] == 0
+    assert moh["config"].model.horizons == (1, 2, 3, 4, 5)
+    assert dataclasses.replace(moh["config"], model=ref["config"].model) == ref["config"]
+    assert moh["policy_dir"] == tmp_path / "bundle" / "metaworld_mt10_moh"
+    assert moh["record"]["baseline"] == "moh"
+    assert moh["record"]["reference"] == {"policy": "metaworld_mt10", "same_data": True, "overrides": {}}
+    assert declared == [(str(tmp_path / "bundle" / "metaworld_mt10_moh"), {"default_horizon": 3})]
+    calls.clear()
+    hashes[names[0]] = "other"
+    assert script.main(argv + ["--baseline", "adahorizon", "--steps", "20", "--name", "ada"]) == 0
+    (_, ada), = calls
+    assert ada["config"].model.action_bins == recipe.DISCRETE_BINS and ada["config"].steps == 20
+    assert ada["policy_dir"].name == "ada"
+    assert ada["record"]["reference"] == {"policy": "metaworld_mt10", "same_data": False, "overrides": {"steps": 20}}
+    with pytest.raises(SystemExit):  # a baseline keeps the reference's tasks
+        script.main(argv + ["--baseline", "moh", "--tasks", "reach-v3"])
+    with pytest.raises(SystemExit):
+        script.main(argv + ["--baseline", "bid"])

@@ -226,6 +226,20 @@ def reference_recipe(record: dict[str, Any]) -> dict[str, Any]:
         raise ValueError(f"not a training record with train_config, data and seed: {error}") from None
 
 
+def shortened(config: TrainConfig, steps: int | None = None, batch_size: int | None = None
+              ) -> tuple[TrainConfig, dict[str, int]]:
+    """`config` with fewer steps or another batch (smoke runs of a reference's recipe), its calls,
+    evaluations and checkpoints every `min(steps_per_call, steps)` steps and warm-up at most a tenth;
+    returns it and the overrides given (for the training record). None keeps the reference's."""
+    overrides = {k: v for k, v in (("steps", steps), ("batch_size", batch_size)) if v is not None}
+    if not overrides:
+        return config, overrides
+    steps = overrides.get("steps", config.steps)
+    call = min(config.steps_per_call, steps)
+    return dataclasses.replace(config, **overrides, steps_per_call=call, eval_every=call, checkpoint_every=call,
+                               warmup_steps=min(config.warmup_steps, steps // 10)).validate(), overrides
+
+
 def baseline_recipe(config: TrainConfig, kind: str, *, horizons: tuple[int, ...] | None = None,
                     weak_fraction: float = WEAK_FRACTION) -> tuple[TrainConfig, int | None]:
     """The `TrainConfig` of a baseline variant of the run `config`, and the step to stop it at.
