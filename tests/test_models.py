@@ -285,7 +285,8 @@ def test_load_policy_errors(tmp_path, params):
         models.load_policy(other)
 
 
-PAPER_DEFAULT_HORIZON = {"metaworld_mt10": 3, "metaworld_mt10_weak": 3}
+PAPER_DEFAULT_HORIZON = {"metaworld_mt10": 3, "metaworld_mt10_weak": 3, "metaworld_mt10_moh": 3,
+                         "metaworld_mt10_adahorizon": 3}
 """Bundled policies whose default execution horizon is the paper's for their benchmark, not H/2."""
 
 

@@ -208,6 +208,14 @@ def test_a_table_joins_a_group_of_baselines_run_beside_the_main_file(tmp_path):
     per_task, info = results_present(tmp_path, ["fixed-grid", "a3", "ensemble"], ["metaworld/reach-v3"])
     assert per_task["metaworld/reach-v3"] == [{"strategy": "fixed:1"}, {"strategy": "a3"}, {"strategy": "ensemble"}]
     assert info["date"] == "2026-01-01 … 2026-01-02"  # both files' metas merged, not the first's alone
+    # A method run with a policy of its own (MoH's model) is labelled with it; the others are not.
+    results.write(tmp_path / f"{results_name('metaworld/reach-v3', ['moh'], None)}.json",
+                  {"episodes": 4, "policy": "mt10_moh"}, [{"strategy": "moh"}], None)
+    for path in (main, group):
+        meta = results.read(path)["meta"]
+        results.write(path, {**meta, "policy": "mt10"}, results.read(path)["rows"], None)
+    rows = results_present(tmp_path, ["fixed-grid", "a3", "moh"], ["metaworld/reach-v3"])[0]["metaworld/reach-v3"]
+    assert {"strategy": "moh", "policy": "mt10_moh"} in rows and {"strategy": "a3"} in rows
     # A strategy only a perturbed run has is missing: the task is left out, not joined across settings.
     assert results_present(tmp_path, ["a3", "autohorizon"], ["metaworld/reach-v3"])[0] == {}
 

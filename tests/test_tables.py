@@ -91,11 +91,14 @@ def test_baselines_summary_judges_every_method_and_names_the_best_and_cheapest_t
 def test_baselines_table_and_plot(tmp_path):
     from a3_jax.eval import plots
 
-    per_task = {"push": grid() + [row("a3", "1" * 40, 12.0), row("ensemble", "1" * 39 + "0", 48.0)]}
-    summaries = tables.baselines_summaries(per_task, INFO, ["a3", "ensemble"])
+    moh = {**row("moh", "1" * 38 + "00", 10.0), "policy": "push_moh"}  # run with a model of its own
+    per_task = {"push": grid() + [row("a3", "1" * 40, 12.0), row("ensemble", "1" * 39 + "0", 48.0), moh]}
+    summaries = tables.baselines_summaries(per_task, INFO, ["a3", "ensemble", "moh"])
     text, verdicts = tables.baselines_table(summaries, INFO)
     assert "| ensemble | 97.5 ± " in text and "tie (p = 1.000)" in text
+    assert "| moh (policy `push_moh`) | 95.0 ± " in text and "| a3 | 100.0 ± " in text
     assert "`a3` against each method over the 1 tasks (wins / ties / losses): default 1 / 0 / 0" in text
+    assert "moh 0 / 1 / 0" in text and verdicts["push"]["methods"][-1]["policy"] == "push_moh"
     assert verdicts["push"]["best"] == "a3" and "outcomes" not in verdicts["push"]["methods"][0]
     path = plots.baselines(summaries, tmp_path / "baselines.png")
     assert path.stat().st_size > 10_000

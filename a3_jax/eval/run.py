@@ -58,7 +58,8 @@ def results_present(out_dir: str | Path, specs: list[str],
 
     `tasks`: the tasks to look for, in table order; None: the MJX suite's, in registry order. A
     task's rows come from its `results_paths` (a strategy's row found in two files: the first's); a
-    task that lacks any of them is left out. Every file's meta is returned merged (a table built from
+    task that lacks any of them is left out. A row from a file whose meta names another policy than
+    the task's first file carries `"policy"`. Every file's meta is returned merged (a table built from
     runs of two dates shows both), and each task's first file's under `info["tasks"][task]` (its
     policy's `default_horizon` among them).
     """
@@ -72,9 +73,11 @@ def results_present(out_dir: str | Path, specs: list[str],
         if not all(path.exists() for path in paths):
             continue
         files = [results.read(path) for path in paths]
-        rows = {}
-        for row in (row for f in files for row in f["rows"]):
-            rows.setdefault(row["strategy"], row)
+        rows, policy = {}, files[0]["meta"].get("policy")
+        for f in files:  # a row from a run of another policy (a baseline's own model) says so
+            other = f["meta"].get("policy")
+            for row in f["rows"]:
+                rows.setdefault(row["strategy"], row if other == policy else {**row, "policy": other})
         per_task[task] = list(rows.values())
         metas[task] = files[0]["meta"]
         every_meta += [f["meta"] for f in files]

@@ -203,14 +203,15 @@ def baselines_table(summaries: dict[str, dict], info: dict, a3_spec: str = "a3",
         for m in summary["methods"]:
             r = m["row"]
             timed = r.get("inference_s_per_episode")
-            lines.append(f"| {m['method']} | {_pct(r)} | {r['mean_horizon']:.2f} | {r['forward_calls']:.1f} | "
+            own = f" (policy `{r['policy']}`)" if r.get("policy") else ""
+            lines.append(f"| {m['method']}{own} | {_pct(r)} | {r['mean_horizon']:.2f} | {r['forward_calls']:.1f} | "
                          f"{r['nfe_per_episode']:.0f} | {'–' if timed is None else f'{timed:.3f}'} | "
                          f"{'–' if m['vs_a3'] is None else _judged(m['vs_a3'])} |")
         lines += ["", f"Best: {summary['best']}; the cheapest method tied with it: "
                   f"{summary['cheapest_tied']}.", ""]
         verdicts[task] = {"best": summary["best"], "cheapest_tied": summary["cheapest_tied"],
                           "methods": [{"method": m["method"], "vs_a3": m["vs_a3"],
-                                       **{k: m["row"].get(k) for k in ("strategy", "success_rate", "ci95_low",
+                                       **{k: m["row"].get(k) for k in ("strategy", "policy", "success_rate", "ci95_low",
                                                                        "ci95_high", "mean_horizon", "forward_calls",
                                                                        "nfe_per_episode", "inference_s_per_episode")}}
                                       for m in summary["methods"]]}
