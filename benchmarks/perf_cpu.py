@@ -3,6 +3,7 @@ files) gathered into one Markdown page and one JSON file, against the targets (`
 first `a3 eval` result ≤ 30 s, `commit` of the bundled policy ≤ 20 ms on a 2-core CPU).
 
     python benchmarks/startup.py --source before=/tmp/a3_before --source after=.
+    python benchmarks/startup.py --source after=. --out benchmarks/results/startup_cpu_idle.json  # nothing else running
     bash benchmarks/cpu_latency.sh
     python benchmarks/perf_cpu.py
 """
@@ -62,6 +63,8 @@ def main() -> None:
     parser.add_argument("--startup", default="benchmarks/results/startup_cpu.json")
     parser.add_argument("--help-times", default="benchmarks/results/startup_help_cpu.json",
                         help="startup.py --eval '' file: the help timed again on its own")
+    parser.add_argument("--idle", default="benchmarks/results/startup_cpu_idle.json",
+                        help="startup.py's file of the current tree on an otherwise idle machine (skipped if absent)")
     parser.add_argument("--latency", default="benchmarks/results/perf_cpu_latency")
     parser.add_argument("--out", default="benchmarks/results/perf_cpu")
     parser.add_argument("--notes", default=None, help="a Markdown file of remarks, appended to the page")
@@ -80,6 +83,15 @@ def main() -> None:
                       "best": best["commit_ms"], "best_setting": best["setting"],
                       "best_unroll": best["unroll"]},
     }
+    idle = json.loads(Path(args.idle).read_text()) if Path(args.idle).exists() else None
+    if idle is not None:
+        row = idle["rows"][0]
+        summary["idle"] = {"help_s": row["help_s"]["median_s"],
+                           "first_result_s": {"cold": row["eval_cold"]["first_result_s"],
+                                              "warm": row["eval_warm"]["first_result_s"]}}
+    idle_section = [] if idle is None else [
+        f"## Start-up on an idle machine (`startup.py --source {idle['rows'][0]['source']}=.`, {idle['meta']['date']}, "
+        f"nothing else running; load in the last column)", "", *startup_table(idle), ""]
     meta = startup["meta"]
     md = [f"# CPU start-up and latency ({meta['machine']}; jax {meta['jax']}, {meta['date']})", "",
           f"Targets: `a3 --help` ≤ {TARGETS['help_s']:g} s, first `a3 eval` result ≤ {TARGETS['first_result_s']:g} s, "
@@ -87,7 +99,7 @@ def main() -> None:
           f"## Start-up (`benchmarks/startup.py`, `a3 eval {meta['eval']}`)", "",
           *startup_table(startup), "",
           f"The help again, on its own (`startup.py --eval ''`; 1-minute load at its end {help_only['meta'].get('load', '?')}):", "",
-          *help_table(help_only["rows"], help_only["meta"]), "",
+          *help_table(help_only["rows"], help_only["meta"]), "", *idle_section,
           "## `commit` latency (`benchmarks/cpu_latency.sh`: `commit_latency.py --policy`, batch 1, median of "
           f"{latency[0]['repeats']} calls after 2 warm-up calls; {latency[0]['num_steps']} sampling and "
           f"{latency[0]['verify_steps']} verification steps)", "",
@@ -98,7 +110,7 @@ def main() -> None:
     out = Path(args.out)
     out.with_suffix(".md").write_text("\n".join(md))
     out.with_suffix(".json").write_text(json.dumps({"meta": meta, "summary": summary, "targets": TARGETS,
-                                                    "startup": startup["rows"], "help": help_only, "latency": latency}, indent=1))
+                                                    "startup": startup["rows"], "help": help_only, "idle": idle, "latency": latency}, indent=1))
     print(f"wrote {out.with_suffix('.md')} and {out.with_suffix('.json')}")
 
 

@@ -31,6 +31,9 @@ def test_grid_rows_match_separate_fixed_runs_on_the_same_episodes():
     assert all(r["episodes"] == 6 and r["task"] == "point" for r in rows)
     assert set(traces) == {"fixed:2", "a3"} and traces["a3"]["horizon"].shape == (2, 12)
     assert rows[-1]["waste"] >= 1.0 and len(lines) == 3 and set(timings) == {"fixed-grid", "fixed:2", "a3"}
+    # Each strategy's line is its first result: its success and mean l* (the grid's are in the table).
+    assert f"{100 * rows[-1]['success_rate']:.1f} % success, l* {rows[-1]['mean_horizon']:.2f}" in lines[2]
+    assert lines[0].startswith("fixed-grid: 24 episodes in ") and "success" not in lines[0]
     # Shorter horizons replan more often.
     calls = [r["forward_calls"] for r in rows[:4]]
     assert calls == sorted(calls, reverse=True)

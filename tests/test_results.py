@@ -328,3 +328,24 @@ def test_episode_legend_lies_outside_the_data(tmp_path, monkeypatch):
     box = legends[0].get_window_extent(renderer)
     assert not any(box.overlaps(ax.get_window_extent(renderer)) for ax in fig.axes)
     assert box.x1 <= fig.bbox.x1  # and inside the figure
+
+
+def test_paired_methods_join_runs_of_other_directories_and_refuse_other_episodes(tmp_path):
+    from a3_jax.eval.run import paired_methods, results_name
+
+    def write(directory, spec, rows, seed=1000, policy="mt10_moh"):
+        results.write(tmp_path / directory / f"{results_name('metaworld/reach-v3', [spec], None)}.json",
+                      {"task": "metaworld/reach-v3", "seed": seed, "episodes": 2, "policy": policy}, rows, None)
+
+    write("model", "a3", [{"strategy": "a3", "outcomes": "11"}])
+    write("model", "fixed-3", [{"strategy": "fixed:3", "outcomes": "10"}])
+    write("rules", "moh", [{"strategy": "moh", "outcomes": "01"}])
+    per_task, info = paired_methods([(tmp_path / "model", "a3"), (tmp_path / "rules", "moh"),
+                                     (tmp_path / "model", "fixed:3")], ["metaworld/reach-v3"])
+    assert [r["strategy"] for r in per_task["metaworld/reach-v3"]] == ["a3", "moh", "fixed:3"]
+    assert {r["policy"] for r in per_task["metaworld/reach-v3"]} == {"mt10_moh"}
+    assert info["episodes"] == "2"
+    write("other_seed", "moh", [{"strategy": "moh", "outcomes": "00"}], seed=0)
+    with pytest.raises(ValueError, match="not of the same episodes .seed 0 / 1000"):
+        paired_methods([(tmp_path / "model", "a3"), (tmp_path / "other_seed", "moh")], ["metaworld/reach-v3"])
+    assert paired_methods([(tmp_path / "model", "a3"), (tmp_path / "none", "moh")], ["metaworld/reach-v3"])[0] == {}

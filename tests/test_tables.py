@@ -102,3 +102,26 @@ def test_baselines_table_and_plot(tmp_path):
     assert verdicts["push"]["best"] == "a3" and "outcomes" not in verdicts["push"]["methods"][0]
     path = plots.baselines(summaries, tmp_path / "baselines.png")
     assert path.stat().st_size > 10_000
+
+
+def test_pooled_rows_keep_the_episodes_paired_and_weight_the_horizon_by_decisions():
+    push = row("a3", "1100", 10.0, episodes=4, mean_horizon=2.0)
+    stack = row("a3", "10", 30.0, episodes=2, mean_horizon=6.0)
+    all_tasks = tables.pooled([push, stack])
+    assert all_tasks["outcomes"] == "110010" and all_tasks["episodes"] == 6
+    assert all_tasks["success_rate"] == pytest.approx(3 / 6)
+    assert all_tasks["forward_calls"] == pytest.approx((40 + 60) / 6)
+    assert all_tasks["mean_horizon"] == pytest.approx((2 * 40 + 6 * 60) / 100)  # per decision, not per task
+    assert all_tasks["nfe_per_episode"] == pytest.approx((400 + 600) / 6)
+
+
+def test_paired_table_judges_every_method_against_the_first_per_task_and_pooled():
+    # Per task 10 discordant episodes split 8:2 (a tie), pooled 16:4 (p = 0.012: the first wins).
+    first = row("a3", "1" * 8 + "0" * 2 + "1" * 10, 5.0, episodes=20, policy="moh_model")
+    other = row("moh", "0" * 8 + "1" * 2 + "1" * 10, 8.0, episodes=20, policy="moh_model")
+    text, out = tables.paired_table({"push": [first, other], "stack": [first, other]}, INFO)
+    assert out["push"][1]["vs_first"][0] == "tie" and out["push"][0]["vs_first"] is None
+    assert out["all tasks"][1]["vs_first"] == ("A³ wins", pytest.approx(results.mcnemar_p("1" * 16 + "0" * 4,
+                                                                                        "0" * 16 + "1" * 4)))
+    assert out["all tasks"][1]["vs_first"][1] < 0.05
+    assert "`moh` (policy `moh_model`)" in text and text.count("| all tasks |") == 1

@@ -106,7 +106,8 @@ def evaluate(env, params, strategies: Sequence[Strategy], *, episodes: int, key:
         (`a3_jax.eval.units`); None: nothing is written.
       settings: the caller's settings the units also depend on (task, policy identity, …), checked
         with `run_settings` against those the directory was started with.
-      progress: called with a line of text as each strategy finishes.
+      progress: called with a line of text as each strategy finishes (its episodes, seconds and,
+        for one strategy, its success and mean committed horizon).
       progress_bar: a tqdm bar over the episodes of every strategy (advanced per unit).
       delay: the inference delay d in control steps (`a3_jax.eval.delay`); 0: none.
 
@@ -190,7 +191,8 @@ def evaluate(env, params, strategies: Sequence[Strategy], *, episodes: int, key:
                 if trace_envs:
                     traces[name] = {k: np.asarray(v) for k, v in parts[0].trace._asdict().items()}
             stopped = int(np.count_nonzero(stats.failure))
-            progress(f"{name}: {episodes * per} episodes in {timings[name]:.1f} s "
+            outcome = "" if grid else f": {100 * rows[-1]['success_rate']:.1f} % success, l* {rows[-1]['mean_horizon']:.2f}"
+            progress(f"{name}: {episodes * per} episodes in {timings[name]:.1f} s{outcome} "
                      f"(waste {waste['waste']:.2f})"
                      + (f"; {resumed} of {len(ranges)} blocks resumed" if resumed else "")
                      + (f"; {stopped} stopped: the policy emitted non-finite actions" if stopped else ""))

@@ -86,6 +86,44 @@ def results_present(out_dir: str | Path, specs: list[str],
     return per_task, info
 
 
+def paired_methods(methods: list[tuple[str, str]],
+                   tasks: list[str] | None = None) -> tuple[dict[str, list[dict]], dict]:
+    """Methods from several results directories on the same episodes, task by task, so that runs
+    of different policies (a baseline's own model) can be tested pairwise.
+
+    Args:
+      methods: `(directory, strategy)` pairs, the reference first; each row comes from the
+        directory's file for that strategy (`results_present`).
+      tasks: as in `results_present`.
+
+    Returns:
+      `({task: [row, …] in the order of methods, each with "policy" from its file's meta}, info)`
+      over the tasks every method has, info as in `results_present`. ValueError when two files of a
+      task are not of the same episodes (their task, perturbation, seed or episode count differ).
+    """
+    found = [results_present(directory, [spec], tasks) for directory, spec in methods]
+    per_task, metas, used = {}, {}, []
+    for task in [t for t in found[0][0] if all(t in rows for rows, _ in found)]:
+        task_metas = [info["tasks"][task] for _, info in found]
+        for key in ("task", "perturb", "seed", "episodes"):
+            values = {str(m.get(key)) for m in task_metas}
+            if len(values) > 1:
+                raise ValueError(f"{task}: the methods' files are not of the same episodes "
+                                 f"({key} {' / '.join(sorted(values))})")
+        per_task[task] = []
+        for (rows, _), (directory, spec), meta in zip(found, methods, task_metas):
+            row = next((r for r in rows[task] if r["strategy"] == spec), None)
+            if row is None:
+                raise ValueError(f"{task}: no {spec!r} row in {directory}'s file (it has "
+                                 f"{[r['strategy'] for r in rows[task]]})")
+            per_task[task].append({**row, "policy": meta.get("policy")})
+        metas[task] = task_metas[0]
+        used += task_metas
+    info = merged_meta(used)
+    info["tasks"] = metas
+    return per_task, info
+
+
 def merged_meta(metas: list[dict]) -> dict:
     """One provenance line for a table built from several results files: for every provenance key
     (`a3_jax.provenance.KEYS`) and the episode count, the distinct values joined with " / " ("?"

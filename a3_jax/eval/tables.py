@@ -1,5 +1,5 @@
-"""The Markdown tables of the benchmarks, built from results rows: the main table, the A³ sweep, and
-every method side by side (the baselines).
+"""The Markdown tables of the benchmarks, built from results rows: the main table, the A³ sweep,
+every method side by side (the baselines), and methods of separate runs paired episode by episode.
 
 The numbers come from `a3_jax.eval.evaluate` (verdicts, the best and held-out fixed horizons,
 `choose_on_even`); this module only assembles them per task and formats them, so
@@ -228,3 +228,58 @@ def baselines_table(summaries: dict[str, dict], info: dict, a3_spec: str = "a3",
               + "; ".join(f"{name} {t['A³ wins']} / {t['tie']} / {t['A³ loses']}" for name, t in counts.items())
               + "."]
     return "\n".join(lines) + "\n", verdicts
+
+
+def pooled(rows: list[dict]) -> dict:
+    """One method's rows of several tasks as one row over all their episodes: outcomes concatenated
+    in the given order (so two methods pooled over the same tasks stay paired), success and its
+    Wilson interval over all episodes, calls and NFE per episode averaged over episodes, and the mean
+    committed horizon weighted by the decisions (episodes × calls per episode) of each task."""
+    episodes = [r["episodes"] for r in rows]
+    n, successes = sum(episodes), sum(round(r["success_rate"] * e) for r, e in zip(rows, episodes))
+    low, high = results.wilson_interval(successes, n)
+    decisions = [r["forward_calls"] * e for r, e in zip(rows, episodes)]
+    outcomes = "".join(r.get("outcomes") or "" for r in rows)
+    return {"strategy": rows[0]["strategy"], "policy": rows[0].get("policy"), "episodes": n,
+            "success_rate": successes / n, "ci95_low": low, "ci95_high": high,
+            "mean_horizon": sum(r["mean_horizon"] * d for r, d in zip(rows, decisions)) / sum(decisions),
+            "forward_calls": sum(decisions) / n,
+            "nfe_per_episode": sum(r["nfe_per_episode"] * e for r, e in zip(rows, episodes)) / n,
+            "outcomes": outcomes if len(outcomes) == n else None}
+
+
+def paired_table(per_task: dict[str, list[dict]], info: dict,
+                 produced_by: str = "python benchmarks/paired.py") -> tuple[str, dict]:
+    """Methods side by side on the same episodes, each judged against the first: per task and over
+    every task pooled (`pooled`), success ± 95 % half-width, mean committed horizon, calls and NFE per
+    episode, and the exact paired McNemar verdict of the first method against each other one.
+
+    Args:
+      per_task: `run.paired_methods`: each task's rows, the reference first, each with its `policy`.
+      info: their merged provenance.
+
+    Returns:
+      `(markdown, {task or "all": [{strategy, policy, success_rate, …, "vs_first": (verdict, p)}]})`.
+    """
+    labels = [f"`{r['strategy']}` (policy `{r['policy']}`)" for r in next(iter(per_task.values()))]
+    lines = [f"# {labels[0]} against {', '.join(labels[1:])}", "",
+             f"Device: {info['device']} ({info['platform']}), jax {info['jax']}, {info['date']}; "
+             f"{info['episodes']} episodes per cell, every method on the same episodes. Cell: success ± "
+             "half-width of the 95 % Wilson interval · mean l* · calls/episode · NFE/episode · the verdict "
+             "of the first method against this one (exact paired McNemar test, win/loss at p < 0.05; "
+             "\"A³ wins\" reads: the first method wins). "
+             "All tasks: every episode of every task, pooled and paired. "
+             f"Produced by `{produced_by}`.", "",
+             "| task | " + " | ".join(labels) + " |", "| --- |" + " --- |" * len(labels)]
+    out = {}
+    columns = list(zip(*per_task.values()))
+    for task, rows in [*per_task.items(), ("all tasks", [pooled(list(c)) for c in columns])]:
+        first = rows[0]
+        judged = [None] + [verdict(first, r) for r in rows[1:]]
+        cells = [f"{_pct(r)} · {r['mean_horizon']:.2f} · {r['forward_calls']:.1f} · {r['nfe_per_episode']:.0f}"
+                 + ("" if v is None else f" · {_judged(v)}") for r, v in zip(rows, judged)]
+        lines.append(f"| {task} | " + " | ".join(cells) + " |")
+        out[task] = [{**{k: r.get(k) for k in ("strategy", "policy", "success_rate", "ci95_low", "ci95_high",
+                                                "mean_horizon", "forward_calls", "nfe_per_episode")},
+                      "vs_first": v} for r, v in zip(rows, judged)]
+    return "\n".join(lines) + "\n", out
