@@ -18,7 +18,7 @@ import json
 from pathlib import Path
 
 from a3_jax.eval import plots, tables
-from a3_jax.eval.run import results_present
+from a3_jax.eval.run import results_present, table_tasks
 
 SPECS = "a3,ensemble,autohorizon,bid:weak=none,a3:checks=invariance,a3:cluster_method=none,a3-released"
 
@@ -35,11 +35,7 @@ def main() -> None:
     specs, out = args.specs.split(","), Path(args.out)
     if args.a3 not in specs:
         parser.error(f"--a3 {args.a3!r} must be one of --specs")
-    tasks = None
-    if args.tasks:
-        from a3_jax.metaworld.tasks import MT10, MT10_NAME, qualified
-
-        tasks = [qualified(n) for n in MT10] if args.tasks == MT10_NAME else args.tasks.split(",")
+    tasks = table_tasks(args.tasks)
     per_task, info = results_present(out, ["fixed-grid", *specs], tasks)
     if not per_task:
         raise SystemExit(f"no task under {out} has results for the fixed grid and every one of {specs}")

@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 
 from a3_jax.eval import tables
-from a3_jax.eval.run import paired_methods
+from a3_jax.eval.run import paired_methods, table_tasks
 
 
 def main() -> None:
@@ -31,11 +31,7 @@ def main() -> None:
     args = parser.parse_args()
     if len(args.method) < 2:
         parser.error("give at least two --method")
-    tasks = None
-    if args.tasks:
-        from a3_jax.metaworld.tasks import MT10, MT10_NAME, qualified
-
-        tasks = [qualified(n) for n in MT10] if args.tasks == MT10_NAME else args.tasks.split(",")
+    tasks = table_tasks(args.tasks)
     try:
         per_task, info = paired_methods([tuple(m) for m in args.method], tasks)
     except ValueError as error:

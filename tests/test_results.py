@@ -349,3 +349,12 @@ def test_paired_methods_join_runs_of_other_directories_and_refuse_other_episodes
     with pytest.raises(ValueError, match="not of the same episodes .seed 0 / 1000"):
         paired_methods([(tmp_path / "model", "a3"), (tmp_path / "other_seed", "moh")], ["metaworld/reach-v3"])
     assert paired_methods([(tmp_path / "model", "a3"), (tmp_path / "none", "moh")], ["metaworld/reach-v3"])[0] == {}
+
+
+def test_table_tasks_expand_mt10_and_split_lists():
+    from a3_jax.eval.run import table_tasks
+
+    assert table_tasks(None) is None and table_tasks("") is None
+    assert table_tasks("push,stack") == ["push", "stack"]
+    mt10 = table_tasks("mt10")
+    assert len(mt10) == 10 and mt10[0] == "metaworld/reach-v3"

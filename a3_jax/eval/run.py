@@ -51,6 +51,16 @@ def _strategy_groups(out: Path, task: str) -> dict[Path, list[str]]:
     return groups
 
 
+def table_tasks(text: str | None) -> list[str] | None:
+    """A table script's `--tasks`: None or "" → None (the MJX suite's, `results_present`'s default);
+    `mt10` → MetaWorld's ten, qualified (`metaworld/reach-v3`, …); else the comma-separated names."""
+    if not text:
+        return None
+    from a3_jax.metaworld.tasks import MT10, MT10_NAME, qualified
+
+    return [qualified(n) for n in MT10] if text == MT10_NAME else text.split(",")
+
+
 def results_present(out_dir: str | Path, specs: list[str],
                     tasks: list[str] | None = None) -> tuple[dict[str, list[dict]], dict]:
     """The rows of every task's `specs` under `out_dir`, so a table can be built over several runs,
