@@ -22,6 +22,8 @@
 # file). A warm machine keeps the work folder between calls, so the files measured by an earlier call
 # are kept; on a fresh machine the copies of benchmarks/results/ that travel with the checkout start
 # it, so unpack each call's archive there before the next call if the machine may have gone back.
+#   determinism_cost  timed, the device to itself: eval throughput and `commit` latency with default and
+#               with deterministic GPU ops, one process after the other (benchmarks/determinism_cost.py).
 #   delay       success against inference delay (benchmarks/delay.py): fixed:L, rtc:L and A³ at d = 0, 1,
 #               2, 4 on the contact tasks and their dynamic variants, 1000 episodes, one process per
 #               (task, d) at once; untimed; files already in the work folder are kept.
@@ -34,8 +36,8 @@
 # returns few files and refuses names with '+', which results files have); unpack it here and
 # rebuild the tables with main_table.py --table-only / ablation.py --tasks "" --out DIR.
 source benchmarks/gpu_env.sh
-PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|baselines|perf|torch|delay OUT [SECONDS]}
-OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|baselines|perf|torch|delay OUT [SECONDS]}
+PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|determinism_cost|baselines|perf|torch|delay OUT [SECONDS]}
+OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|determinism_cost|baselines|perf|torch|delay OUT [SECONDS]}
 END=$((SECONDS + ${3:-560}))
 WORK=/tmp/a3_gpu_results
 SIZES="1 8 64 512 4096 16384 32768"
@@ -200,6 +202,25 @@ determinism)
     python3 benchmarks/reproducibility.py "$WORK/determinism/${mode}"_[12]/stack__a3.json --out "$WORK/determinism/$mode.json"
   done
   python3 benchmarks/reproducibility.py "$WORK"/determinism/{default,deterministic}_1/stack__a3.json ;;
+determinism_cost)
+  # Timed, the device to itself: the price of deterministic ops. Per mode, one process after the other:
+  # eval throughput of fixed:5 and a3 on stack at 1024 and 8192 environments, then `commit` of the stack
+  # policy at batch 1; then benchmarks/determinism_cost.py joins the two modes.
+  for mode in default deterministic; do
+    flags="" eval_end=$((END - 280)) latency_end=$((END - 230))  # the second mode gets the rest
+    [ "$mode" = deterministic ] && flags="--xla_gpu_deterministic_ops=true" eval_end=$((END - 60)) latency_end=$((END - 15))
+    mkdir -p "$WORK/determinism/cost_$mode"
+    XLA_FLAGS="$flags" timeout "$(left $eval_end)" python3 benchmarks/eval_throughput.py \
+      --task stack --strategies fixed:5,a3 --batch-sizes 1024,8192 --no-progress \
+      --out "$WORK/determinism/cost_$mode/eval_throughput.json" > "$WORK/logs/cost_$mode.log" 2>&1
+    XLA_FLAGS="$flags" timeout "$(left $latency_end)" python3 benchmarks/commit_latency.py \
+      --policy stack --samples 8 --unroll 0 --repeats 100 \
+      --out "$WORK/determinism/cost_$mode/commit_latency.json" >> "$WORK/logs/cost_$mode.log" 2>&1
+    pack
+  done
+  python3 benchmarks/determinism_cost.py --default "$WORK/determinism/cost_default" \
+    --deterministic "$WORK/determinism/cost_deterministic" --out "$WORK/determinism/cost"
+  tail -n 8 "$WORK"/logs/cost_*.log ;;
 delay)
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.03
   for task in pick_place stack peg_insert pick_place_dynamic stack_dynamic peg_insert_dynamic; do
@@ -211,7 +232,7 @@ delay)
   wait_packing
   python3 benchmarks/delay.py --tasks "" --out "$WORK/delay" > /dev/null
   ls "$WORK/delay" | wc -l ;;
-*) echo "unknown phase $PHASE (train, paper, tables, throughput, scale, ablation, sweep, determinism, baselines, perf, torch, delay)"; exit 2 ;;
+*) echo "unknown phase $PHASE (train, paper, tables, throughput, scale, ablation, sweep, determinism, determinism_cost, baselines, perf, torch, delay)"; exit 2 ;;
 esac
 pack
 echo "$PHASE done with $(left) s left"
