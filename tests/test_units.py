@@ -118,6 +118,18 @@ def test_a_reading_store_writes_nothing(tmp_path):
         units.UnitStore.open(tmp_path / "r.partial", {"seed": 1}, write=False)
 
 
+def test_the_results_file_names_the_weights_it_measured(tmp_path):
+    """The identity a resumed run must match (the policy's digest) is in the results file's meta too."""
+    from a3_jax.eval import run as runner
+    from a3_jax.eval.tasks import TaskSetup
+
+    path = runner.evaluate_setup(TaskSetup(ENV, POLICY, None, None, "toy"), values()[:1], tmp_path / "r.json",
+                                 episodes=2, timing=False, trace_envs=0,
+                                 settings={"policy": "toy", "policy_digest": "d1gest"}, progress=lambda line: None)
+    meta = results.read(path)["meta"]
+    assert meta["policy_digest"] == "d1gest" and meta["policy"] == "toy" and meta["episodes"] == 2
+
+
 # ------------------------------------------------------------------------------------- SIGKILL
 DRIVER = """
 import pathlib, sys

@@ -239,7 +239,7 @@ def evaluate_setup(setup: TaskSetup, values: list, path: str | Path, *, episodes
     `setup`'s environment and policy, resumable from `units.partial_dir(path)`; prints the table,
     writes the results file `path` (and its CSV) atomically, deletes the finished units; returns
     `path`. `settings` (e.g. the policy's identity) join `evaluate`'s own in what a resumed run
-    must match. `progress_bar`, `delay`: as `evaluate`'s. In a multi-process run only process 0 writes
+    must match, and the results file's meta (so a file names the exact weights it measured). `progress_bar`, `delay`: as `evaluate`'s. In a multi-process run only process 0 writes
     and deletes files (`a3_jax.eval.processes`).
     """
     fields = fields or {}
@@ -254,11 +254,11 @@ def evaluate_setup(setup: TaskSetup, values: list, path: str | Path, *, episodes
     best = evaluation.best_fixed(rows)
     if best is not None:
         progress(f"best fixed horizon: {best['strategy']} ({100 * best['success_rate']:.1f} %)")
-    meta = provenance(**fields, policy=setup.policy_name, seed=seed,
-                      episodes=episodes, horizon=setup.policy.horizon,
-                      default_horizon=getattr(setup.policy, "default_horizon", None),
-                      mode_scale=getattr(setup.policy, "mode_scale", None),
-                      strategies=[v.name for v in values], wall_s=timings)
+    meta = provenance(**{**(settings or {}), **fields, "policy": setup.policy_name, "seed": seed,
+                         "episodes": episodes, "horizon": setup.policy.horizon,
+                         "default_horizon": getattr(setup.policy, "default_horizon", None),
+                         "mode_scale": getattr(setup.policy, "mode_scale", None),
+                         "strategies": [v.name for v in values], "wall_s": timings})
     if processes.is_writer():
         results.write(path, meta, rows, traces)
         units.discard(partial)
