@@ -22,7 +22,7 @@
 # file). A warm machine keeps the work folder between calls, so the files measured by an earlier call
 # are kept; on a fresh machine the copies of benchmarks/results/ that travel with the checkout start
 # it, so unpack each call's archive there before the next call if the machine may have gone back.
-#   determinism_cost  timed, the device to itself: eval throughput and `commit` latency with default and
+#   determinism_cost  timed, the device to itself: `commit` latency and eval throughput with default and
 #               with deterministic GPU ops, one process after the other (benchmarks/determinism_cost.py).
 #   delay       success against inference delay (benchmarks/delay.py): fixed:L, rtc:L and A³ at d = 0, 1,
 #               2, 4 on the contact tasks and their dynamic variants, 1000 episodes, one process per
@@ -203,23 +203,27 @@ determinism)
   done
   python3 benchmarks/reproducibility.py "$WORK"/determinism/{default,deterministic}_1/stack__a3.json ;;
 determinism_cost)
-  # Timed, the device to itself: the price of deterministic ops. Per mode, one process after the other:
-  # eval throughput of fixed:5 and a3 on stack at 1024 and 8192 environments, then `commit` of the stack
-  # policy at batch 1; then benchmarks/determinism_cost.py joins the two modes.
-  for mode in default deterministic; do
-    flags="" eval_end=$((END - 280)) latency_end=$((END - 230))  # the second mode gets the rest
-    [ "$mode" = deterministic ] && flags="--xla_gpu_deterministic_ops=true" eval_end=$((END - 60)) latency_end=$((END - 15))
+  # Timed, the device to itself: the price of deterministic ops, one process at a time. Per mode:
+  # `commit` of the stack policy at batch 1 (about a minute each), then eval throughput of fixed:5 and
+  # a3 on stack at 1024 and 8192 environments (half the remaining time each); then
+  # benchmarks/determinism_cost.py joins the two modes.
+  cost() {  # cost MODE SCRIPT UNTIL ARGS...: one measurement under MODE's XLA_FLAGS
+    local mode=$1 script=$2 until=$3 flags=""; shift 3
+    [ "$mode" = deterministic ] && flags="--xla_gpu_deterministic_ops=true"
     mkdir -p "$WORK/determinism/cost_$mode"
-    XLA_FLAGS="$flags" timeout "$(left $eval_end)" python3 benchmarks/eval_throughput.py \
-      --task stack --strategies fixed:5,a3 --batch-sizes 1024,8192 --no-progress \
-      --out "$WORK/determinism/cost_$mode/eval_throughput.json" > "$WORK/logs/cost_$mode.log" 2>&1
-    XLA_FLAGS="$flags" timeout "$(left $latency_end)" python3 benchmarks/commit_latency.py \
-      --policy stack --samples 8 --unroll 0 --repeats 100 \
-      --out "$WORK/determinism/cost_$mode/commit_latency.json" >> "$WORK/logs/cost_$mode.log" 2>&1
+    XLA_FLAGS="$flags" timeout "$(left "$until")" python3 "benchmarks/$script.py" "$@" \
+      --out "$WORK/determinism/cost_$mode/$script.json" >> "$WORK/logs/cost_$mode.log" 2>&1
     pack
+  }
+  for mode in default deterministic; do
+    cost "$mode" commit_latency $((SECONDS + 75)) --policy stack --samples 8 --unroll 0 --repeats 100
   done
+  HALF=$(( (END - 20 - SECONDS) / 2 ))
+  cost default eval_throughput $((SECONDS + HALF)) --task stack --strategies fixed:5,a3 --batch-sizes "${COST_SIZES:-1024,8192}" --no-progress
+  cost deterministic eval_throughput $((END - 20)) --task stack --strategies fixed:5,a3 --batch-sizes "${COST_SIZES:-1024,8192}" --no-progress
   python3 benchmarks/determinism_cost.py --default "$WORK/determinism/cost_default" \
     --deterministic "$WORK/determinism/cost_deterministic" --out "$WORK/determinism/cost"
+  pack
   tail -n 8 "$WORK"/logs/cost_*.log ;;
 delay)
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.03
