@@ -2,16 +2,13 @@
 change (read from a bundled policy's real training.json), wired to `train_policy` as documented."""
 
 import dataclasses
-import importlib.util
-import pathlib
 from types import SimpleNamespace
 
 import pytest
 
 from a3_jax import models
 from a3_jax.train import recipe
-
-SCRIPT = pathlib.Path(__file__).parents[1] / "benchmarks" / "train_baselines.py"
+import benchmark_scripts
 
 
 def test_moh_horizons():
@@ -41,9 +38,7 @@ def test_variants_change_one_thing_of_the_reference_run():
 
 
 def test_script_trains_each_kind_with_the_reference_recipe(tmp_path, monkeypatch):
-    spec = importlib.util.spec_from_file_location("train_baselines", SCRIPT)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = benchmark_scripts.load("train_baselines")
     calls, collected = [], []
     monkeypatch.setattr(recipe, "collect_demos", lambda task, n, seed, out, progress: collected.append((task, n, seed)))
     monkeypatch.setattr(script, "content_hash", lambda dataset: "other")
@@ -89,9 +84,7 @@ def test_shortened_keeps_the_recipe_and_divides_its_periods():
 def test_metaworld_script_trains_a_baseline_of_the_mt10_recipe(tmp_path, monkeypatch):
     """`train_metaworld.py --baseline KIND`: the bundled MT10 policy's tasks, seed and TrainConfig with
     the one model option changed, named `metaworld_mt10_KIND`, data compared with the reference's."""
-    spec = importlib.util.spec_from_file_location("train_metaworld", SCRIPT.parent / "train_metaworld.py")
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = benchmark_scripts.load("train_metaworld")
     ref = recipe.reference_recipe(models.info("metaworld_mt10")["training"])
     names = [task.split("/")[1] for task in ref["tasks"]]
     hashes = dict(zip(names, ref["content_hashes"]))

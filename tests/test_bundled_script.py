@@ -1,16 +1,12 @@
 """`benchmarks/train_bundled.py` end to end on synthetic datasets (slow: two short trainings)."""
 
-import importlib.util
-import pathlib
-
 import jax
 import pytest
 
 from a3_jax import models
 from a3_jax.data import save
 from a3_jax.train import synthetic
-
-SCRIPT = pathlib.Path(__file__).parents[1] / "benchmarks" / "train_bundled.py"
+import benchmark_scripts
 
 
 @pytest.mark.slow
@@ -18,9 +14,7 @@ def test_train_bundled_script(tmp_path, monkeypatch):
     for i, task in enumerate(("push", "lift")):
         save(synthetic.linear_demos(jax.random.key(i), 12, 20, task=task),
                   tmp_path / "data" / task)
-    spec = importlib.util.spec_from_file_location("train_bundled", SCRIPT)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = benchmark_scripts.load("train_bundled")
     code = script.main(["--tasks", "push,lift", "--preset", "tiny", "--steps", "40",
                         "--data-root", str(tmp_path / "data"), "--work", str(tmp_path / "work"),
                         "--bundle-root", str(tmp_path / "bundle"), "--no-progress"])

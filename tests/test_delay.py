@@ -17,6 +17,7 @@ from a3_jax.frozen import Frozen
 from a3_jax.policy import Normalization
 from toy_env import PointPolicy, PointReach, PointState
 from toy_policies import CoupledTargetPolicy, TargetPolicy
+import benchmark_scripts
 
 T = 20
 SMALL = A3Config(num_samples=4, num_steps=4, verify_steps=2)
@@ -394,14 +395,7 @@ def test_cli_eval_under_delay_names_and_records_it(tmp_path):
 
 
 def _benchmark():
-    import importlib.util
-    import pathlib
-
-    spec = importlib.util.spec_from_file_location(
-        "delay_benchmark", pathlib.Path(__file__).parents[1] / "benchmarks" / "delay.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_scripts.load("delay")
 
 
 def test_benchmark_table_and_plot_from_results_files(tmp_path):

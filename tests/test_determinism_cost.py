@@ -1,21 +1,17 @@
 """`benchmarks/determinism_cost.py`: the two modes joined setting by setting, and mixed-up files refused."""
 
-import importlib.util
 import json
-import pathlib
 
 import pytest
 
-SCRIPT = pathlib.Path(__file__).parents[1] / "benchmarks" / "determinism_cost.py"
+import benchmark_scripts
+
 FLAG = "--xla_gpu_deterministic_ops=true"
 
 
 @pytest.fixture(scope="module")
 def cost():
-    spec = importlib.util.spec_from_file_location("determinism_cost", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_scripts.load("determinism_cost")
 
 
 def write_mode(directory, flags, steps_per_s, commit_ms, device="NVIDIA H100 80GB HBM3"):

@@ -1,22 +1,15 @@
 """`benchmarks/perf.py`: its work count against XLA's, its floor arithmetic, its report."""
 
-import importlib.util
-import pathlib
-
 import jax
 import pytest
 
 from a3_jax import A3Config, models
-
-SCRIPT = pathlib.Path(__file__).parents[1] / "benchmarks" / "perf.py"
+import benchmark_scripts
 
 
 @pytest.fixture(scope="module")
 def perf():
-    spec = importlib.util.spec_from_file_location("perf", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_scripts.load("perf")
 
 
 def test_chunk_flops_match_xla_cost_analysis(perf):

@@ -10,6 +10,7 @@ from a3_jax import strategies
 from a3_jax.eval import plots, results
 from a3_jax.eval.rollout import EpisodeStats
 from toy_env import PointPolicy
+import benchmark_scripts
 
 
 def named(name: str):
@@ -221,13 +222,7 @@ def test_a_table_joins_a_group_of_baselines_run_beside_the_main_file(tmp_path):
 
 
 def test_reproducibility_counts_the_episodes_two_runs_disagree_on(tmp_path):
-    import importlib.util
-    import pathlib
-
-    spec = importlib.util.spec_from_file_location(
-        "reproducibility", pathlib.Path(__file__).parents[1] / "benchmarks" / "reproducibility.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = benchmark_scripts.load("reproducibility")
     first = stats(wins=7)
     second = first._replace(success=np.array([1, 1, 1, 1, 1, 1, 0, 1, 0, 0], bool))  # episodes 6, 7 flipped
     paths = [results.write(tmp_path / f"run{i}.json", {"seed": 0}, [results.summarize(s, named("a3")),

@@ -1,18 +1,14 @@
 """benchmarks/slim_wheel.py: the GPU carry's slim wheel keeps every other file and a RECORD pip accepts."""
 
-import importlib.util
-import pathlib
 import zipfile
 
 import pytest
 
+import benchmark_scripts
+
 
 def _module():
-    path = pathlib.Path(__file__).parents[1] / "benchmarks" / "slim_wheel.py"
-    spec = importlib.util.spec_from_file_location("slim_wheel", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_scripts.load("slim_wheel")
 
 
 def test_the_slim_wheel_drops_the_viewer_and_its_record_lines_only(tmp_path):

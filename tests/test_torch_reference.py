@@ -2,9 +2,6 @@
 
 Skipped without PyTorch (a benchmark dependency only: `pip install torch==2.13.0`)."""
 
-import importlib.util
-import pathlib
-
 import jax
 import numpy as np
 import pytest
@@ -12,15 +9,12 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from a3_jax import A3Config  # noqa: E402
-
-SCRIPT = pathlib.Path(__file__).parents[1] / "benchmarks" / "torch_reference.py"
+import benchmark_scripts
 
 
 @pytest.fixture(scope="module")
 def ref():
-    spec = importlib.util.spec_from_file_location("torch_reference", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = benchmark_scripts.load("torch_reference")
     torch.set_num_threads(2)
     return module
 
