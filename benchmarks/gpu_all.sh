@@ -154,7 +154,7 @@ baselines)
   # first A³ at two wider thresholds and with the W4A4 verifier into the sweep (issue #13's open
   # question), then the nominal tasks, then the dynamic ones.
   mkdir -p "$WORK/baselines"
-  cp -n benchmarks/results/main_table_gpu/*__fixed-grid.json benchmarks/results/main_table_gpu/*__a3.json "$WORK/baselines/"
+  cp -n benchmarks/results/main_table_gpu/*__{fixed-grid,a3,a3-released}.json "$WORK/baselines/"  # the sweep ran a3-released
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.03
   evaluate_wave "$NOMINAL" "a3:delta_scale=1.5 a3:delta_scale=2 a3:verifier_bits=4"
   evaluate_wave push "bid:weak=push_weak" baselines
