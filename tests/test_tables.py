@@ -12,7 +12,7 @@ def row(strategy: str, outcomes: str, calls: float, **fields) -> dict:
     low, high = results.wilson_interval(outcomes.count("1"), len(outcomes))
     kind, _, l = strategy.partition(":")
     extra = {"horizon": int(l)} if kind == "fixed" else {}
-    return {"strategy": strategy, "kind": kind, **extra, "outcomes": outcomes,
+    return {"strategy": strategy, "kind": kind, **extra, "outcomes": outcomes, "episodes": len(outcomes),
             "success_rate": outcomes.count("1") / len(outcomes), "ci95_low": low, "ci95_high": high,
             "forward_calls": calls, "mean_horizon": 3.0, "nfe_per_episode": 10 * calls, **fields}
 
@@ -102,6 +102,25 @@ def test_baselines_table_and_plot(tmp_path):
     assert verdicts["push"]["best"] == "a3" and "outcomes" not in verdicts["push"]["methods"][0]
     path = plots.baselines(summaries, tmp_path / "baselines.png")
     assert path.stat().st_size > 10_000
+
+
+def test_baselines_table_pools_every_method_over_the_tasks_with_each_tasks_own_default():
+    # Per task ensemble loses 4 of 40 episodes A³ solves (p = 0.125, a tie); pooled 8 of 80 (p < 0.01).
+    per_task = {task: grid() + [row("a3", "1" * 40, 12.0), row("ensemble", "1" * 36 + "0" * 4, 48.0)]
+                for task in ("push", "stack")}
+    summaries = tables.baselines_summaries(per_task, INFO, ["a3", "ensemble"])
+    assert summaries["push"]["methods"][3]["vs_a3"][0] == "tie"
+    pooled = {m["method"]: m for m in tables.pooled_methods(summaries)}
+    assert list(pooled) == ["default (each task's)", "best fixed (each task's, chosen after the fact)", "a3", "ensemble"]
+    assert pooled["ensemble"]["vs_a3"] == ("A³ wins", pytest.approx(results.mcnemar_p("1" * 80, ("1" * 36 + "0" * 4) * 2)))
+    assert pooled["ensemble"]["row"]["episodes"] == 80 and pooled["a3"]["vs_a3"] is None
+    # push's default is fixed:2 (declared), stack's H // 2 = 1: each task's own row is pooled.
+    assert pooled["default (each task's)"]["row"]["success_rate"] == pytest.approx((20 + 20) / 80)
+    text, verdicts = tables.baselines_table(summaries, INFO)
+    assert "## All tasks, pooled" in text and "| ensemble | 90.0 ± " in text
+    assert verdicts["all"][3]["method"] == "ensemble" and verdicts["all"][3]["vs_a3"][0] == "A³ wins"
+    one, _ = tables.baselines_table({"push": summaries["push"]}, INFO)
+    assert "pooled" not in one  # one task: nothing to pool
 
 
 def test_pooled_rows_keep_the_episodes_paired_and_weight_the_horizon_by_decisions():

@@ -176,18 +176,51 @@ def baselines_summaries(per_task: dict[str, list[dict]], info: dict, specs: list
             for task, rows in per_task.items()}
 
 
+def pooled_methods(summaries: dict[str, dict], a3_spec: str = "a3", alpha: float = 0.05) -> list[dict]:
+    """Each method's rows over every task as one (`pooled`; the default and the best fixed horizon are
+    each task's own), with A³'s paired verdict on the concatenated episodes: [{"method", "row", "vs_a3"}]."""
+    tasks = list(summaries.values())
+    names = ["default (each task's)", "best fixed (each task's, chosen after the fact)"]
+    names += [m["method"] for m in tasks[0]["methods"][2:]]
+    rows = [pooled([t["methods"][i]["row"] for t in tasks]) for i in range(len(names))]
+    a3 = rows[[m["method"] for m in tasks[0]["methods"]].index(a3_spec)]
+    return [{"method": n, "row": r, "vs_a3": None if r is a3 else verdict(a3, r, alpha)} for n, r in zip(names, rows)]
+
+
+def _pooled_section(summaries: dict[str, dict], a3_spec: str) -> list[str]:
+    lines = ["## All tasks, pooled", "", f"Every episode of the {len(summaries)} tasks as one sample (paired: the "
+             "same episodes in the same order for every method); l* weighted by decisions.", "",
+             "| method | success (%) | l* | calls/ep | NFE/ep | " f"`{a3_spec}` vs it |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for m in pooled_methods(summaries, a3_spec):
+        r = m["row"]
+        own = f" (policy `{r['policy']}`)" if r.get("policy") else ""
+        lines.append(f"| {m['method']}{own} | {_pct(r)} | {r['mean_horizon']:.2f} | {r['forward_calls']:.1f} | "
+                     f"{r['nfe_per_episode']:.0f} | {'–' if m['vs_a3'] is None else _judged(m['vs_a3'])} |")
+    return lines + [""]
+
+
+def _pooled_verdicts(summaries: dict[str, dict], a3_spec: str) -> list[dict]:
+    return [{"method": m["method"], "vs_a3": m["vs_a3"],
+             **{k: m["row"].get(k) for k in ("success_rate", "ci95_low", "ci95_high", "mean_horizon",
+                                             "forward_calls", "nfe_per_episode")}}
+            for m in pooled_methods(summaries, a3_spec)]
+
+
 def baselines_table(summaries: dict[str, dict], info: dict, a3_spec: str = "a3",
                     produced_by: str = "python benchmarks/baselines.py") -> tuple[str, dict]:
     """Every method on every task, in Markdown: per task one row per method (success ± 95 % half-width,
     mean committed horizon, forward calls, network evaluations and inference time per episode, the
-    paired verdict of A³ against it), then which method is best where and at what cost.
+    paired verdict of A³ against it), then, for several tasks, every method pooled over them
+    (`pooled_methods`), then which method is best where and at what cost.
 
     Args:
       summaries: `baselines_summaries`.
       info: the results' merged provenance.
 
     Returns:
-      `(markdown, {task: the summary with each method's numbers but not its per-episode outcomes})`.
+      `(markdown, {task: the summary with each method's numbers but not its per-episode outcomes,
+      and "all": the pooled rows when there are several tasks})`.
     """
     lines = ["# Every commitment rule on one harness", "",
              f"Device: {info['device']} ({info['platform']}), jax {info['jax']}, {info['date']}; "
@@ -215,6 +248,9 @@ def baselines_table(summaries: dict[str, dict], info: dict, a3_spec: str = "a3",
                                                                        "ci95_high", "mean_horizon", "forward_calls",
                                                                        "nfe_per_episode", "inference_s_per_episode")}}
                                       for m in summary["methods"]]}
+    if len(summaries) > 1:
+        lines += _pooled_section(summaries, a3_spec)
+        verdicts["all"] = _pooled_verdicts(summaries, a3_spec)
     lines += ["## Where each method is best", "", "| task | best | cheapest tied with the best |",
               "| --- | --- | --- |"]
     lines += [f"| {task} | {s['best']} | {s['cheapest_tied']} |" for task, s in summaries.items()]
