@@ -119,8 +119,14 @@ def test_baselines_table_pools_every_method_over_the_tasks_with_each_tasks_own_d
     text, verdicts = tables.baselines_table(summaries, INFO)
     assert "## All tasks, pooled" in text and "| ensemble | 90.0 ± " in text
     assert verdicts["all"][3]["method"] == "ensemble" and verdicts["all"][3]["vs_a3"][0] == "A³ wins"
+    assert "A³ wins (p = 0.008)" in text  # pooled: 8 discordant pairs, all A³'s: p = 2 / 2^8
     one, _ = tables.baselines_table({"push": summaries["push"]}, INFO)
     assert "pooled" not in one  # one task: nothing to pool
+
+
+def test_tiny_p_values_read_as_a_bound():
+    assert tables._judged(("A³ wins", 2e-5)) == "A³ wins (p < 0.001)"
+    assert tables._judged(("tie", 0.0421)) == "tie (p = 0.042)" and tables._judged(("tie", None)) == "tie (p = –)"
 
 
 def test_pooled_rows_keep_the_episodes_paired_and_weight_the_horizon_by_decisions():

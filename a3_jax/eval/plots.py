@@ -303,6 +303,7 @@ def baselines(summaries: dict[str, dict], path: Path, title: str = "") -> Path:
                         yerr=[[100 * (r["success_rate"] - r["ci95_low"])], [100 * (r["ci95_high"] - r["success_rate"])]],
                         marker=markers[name], color=colors[name], capsize=2, linestyle="none", label=name)
         ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())  # within a decade they overlap
         ax.set(title=task, xlabel="network evaluations per episode", ylabel="success (%)")
         ax.grid(alpha=0.3)
     for ax in list(axes.flat)[len(tasks):]:

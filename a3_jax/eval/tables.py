@@ -58,7 +58,8 @@ def _pct(row: dict) -> str:
 def _judged(result: tuple | None) -> str:
     if result is None:
         return "–"
-    return f"{result[0]} (p = {'–' if result[1] is None else f'{result[1]:.3f}'})"
+    p = result[1]
+    return f"{result[0]} ({'p = –' if p is None else 'p < 0.001' if p < 0.001 else f'p = {p:.3f}'})"
 
 
 def main_table(per_task: dict[str, list[dict]], info: dict, a3_spec: str = "a3",
