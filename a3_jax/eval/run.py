@@ -239,8 +239,9 @@ def evaluate_setup(setup: TaskSetup, values: list, path: str | Path, *, episodes
     `setup`'s environment and policy, resumable from `units.partial_dir(path)`; prints the table,
     writes the results file `path` (and its CSV) atomically, deletes the finished units; returns
     `path`. `settings` (e.g. the policy's identity) join `evaluate`'s own in what a resumed run
-    must match, and the results file's meta (so a file names the exact weights it measured). `progress_bar`, `delay`: as `evaluate`'s. In a multi-process run only process 0 writes
-    and deletes files (`a3_jax.eval.processes`).
+    must match, and the results file's meta (so a file names the exact weights it measured).
+    `progress_bar`, `delay`: as `evaluate`'s. In a multi-process run only process 0 writes and
+    deletes files (`a3_jax.eval.processes`).
     """
     fields = fields or {}
     path = Path(path)

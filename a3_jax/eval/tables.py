@@ -188,24 +188,24 @@ def pooled_methods(summaries: dict[str, dict], a3_spec: str = "a3", alpha: float
     return [{"method": n, "row": r, "vs_a3": None if r is a3 else verdict(a3, r, alpha)} for n, r in zip(names, rows)]
 
 
-def _pooled_section(summaries: dict[str, dict], a3_spec: str) -> list[str]:
-    lines = ["## All tasks, pooled", "", f"Every episode of the {len(summaries)} tasks as one sample (paired: the "
+def _pooled_section(methods: list[dict], num_tasks: int, a3_spec: str) -> list[str]:
+    lines = ["## All tasks, pooled", "", f"Every episode of the {num_tasks} tasks as one sample (paired: the "
              "same episodes in the same order for every method); l* weighted by decisions.", "",
              "| method | success (%) | l* | calls/ep | NFE/ep | " f"`{a3_spec}` vs it |",
              "| --- | --- | --- | --- | --- | --- |"]
-    for m in pooled_methods(summaries, a3_spec):
+    for m in methods:
         r = m["row"]
         own = f" (policy `{r['policy']}`)" if r.get("policy") else ""
         lines.append(f"| {m['method']}{own} | {_pct(r)} | {r['mean_horizon']:.2f} | {r['forward_calls']:.1f} | "
-                     f"{r['nfe_per_episode']:.0f} | {'–' if m['vs_a3'] is None else _judged(m['vs_a3'])} |")
+                     f"{r['nfe_per_episode']:.0f} | {_judged(m['vs_a3'])} |")
     return lines + [""]
 
 
-def _pooled_verdicts(summaries: dict[str, dict], a3_spec: str) -> list[dict]:
+def _pooled_verdicts(methods: list[dict]) -> list[dict]:
     return [{"method": m["method"], "vs_a3": m["vs_a3"],
              **{k: m["row"].get(k) for k in ("success_rate", "ci95_low", "ci95_high", "mean_horizon",
                                              "forward_calls", "nfe_per_episode")}}
-            for m in pooled_methods(summaries, a3_spec)]
+            for m in methods]
 
 
 def baselines_table(summaries: dict[str, dict], info: dict, a3_spec: str = "a3",
@@ -250,8 +250,9 @@ def baselines_table(summaries: dict[str, dict], info: dict, a3_spec: str = "a3",
                                                                        "nfe_per_episode", "inference_s_per_episode")}}
                                       for m in summary["methods"]]}
     if len(summaries) > 1:
-        lines += _pooled_section(summaries, a3_spec)
-        verdicts["all"] = _pooled_verdicts(summaries, a3_spec)
+        methods = pooled_methods(summaries, a3_spec)
+        lines += _pooled_section(methods, len(summaries), a3_spec)
+        verdicts["all"] = _pooled_verdicts(methods)
     lines += ["## Where each method is best", "", "| task | best | cheapest tied with the best |",
               "| --- | --- | --- |"]
     lines += [f"| {task} | {s['best']} | {s['cheapest_tied']} |" for task, s in summaries.items()]
