@@ -14,6 +14,8 @@
 #   baselines   every commitment rule (BASELINE_SPECS) on every task at 1000 episodes beside the main
 #               table's grid and A³ (benchmarks/baselines.py builds baselines.md), then A³ at wider δ
 #               and with the paper's W4A4 verifier.
+#   perturbed   the fixed grid, A³ and the baselines under each observation perturbation (noise, mask,
+#               stale) on the nominal tasks, 1000 episodes (baselines_P.md per perturbation).
 #   perf        timed, the device to itself: a3_jax's decision under its compile variants, the card's
 #               rates and a kernel profile (benchmarks/perf.py), large preset, H = 10, 20, 50, K = 8.
 #   torch       timed: its PyTorch peer (benchmarks/torch_reference.py: eager, torch.compile, CUDA
@@ -36,8 +38,8 @@
 # returns few files and refuses names with '+', which results files have); unpack it here and
 # rebuild the tables with main_table.py --table-only / ablation.py --tasks "" --out DIR.
 source benchmarks/gpu_env.sh
-PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|determinism_cost|baselines|perf|torch|delay OUT [SECONDS]}
-OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|determinism_cost|baselines|perf|torch|delay OUT [SECONDS]}
+PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|perf|torch|delay OUT [SECONDS]}
+OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|perf|torch|delay OUT [SECONDS]}
 END=$((SECONDS + ${3:-560}))
 WORK=/tmp/a3_gpu_results
 SIZES="1 8 64 512 4096 16384 32768"
@@ -76,13 +78,15 @@ train_all() {  # the bundled policies, one process each, in the background (MULT
     --no-progress --episodes "$EPISODES" --steps "$STEPS" --multi-steps $((2 * STEPS)) --batch-size "$BATCH" \
     --work /tmp/a3_train/multi --bundle-root "$WORK/checkpoints" > "$WORK/logs/train_multi.log" 2>&1 &
 }
-evaluate_wave() {  # evaluate_wave "TASK ..." "SPEC ..." [DIR]: EVAL_EPISODES (1000) episodes into WORK/DIR (sweep), one process per task and spec, skipping done ones
-  local dir=${3:-sweep}
+evaluate_wave() {  # evaluate_wave "TASK ..." "SPEC ..." [DIR] [PERTURB]: EVAL_EPISODES (1000) episodes into WORK/DIR (sweep), one process per task and spec, skipping done ones
+  local dir=${3:-sweep} perturb=${4:-} part=""
+  [ -n "$perturb" ] && part="${perturb//[^A-Za-z0-9_.+-]/-}__"
   for task in $1; do
     for spec in $2; do
-      [ -f "$WORK/$dir/${task}__${spec//[^A-Za-z0-9_.+-]/-}.json" ] && continue
+      local name="${task}__$part${spec//[^A-Za-z0-9_.+-]/-}"
+      [ -f "$WORK/$dir/$name.json" ] && continue
       timeout "$(left $((END - 15)))" python3 -m a3_jax.cli eval --task "$task" --strategy "$spec" --episodes "$EVAL_EPISODES" \
-        --no-timing --out "$WORK/$dir" > "$WORK/logs/${dir}_${task}_${spec//[^A-Za-z0-9_.+-]/-}.log" 2>&1 &
+        ${perturb:+--perturb "$perturb"} --no-timing --out "$WORK/$dir" > "$WORK/logs/${dir}_$name.log" 2>&1 &
     done
   done
 }
@@ -164,6 +168,24 @@ baselines)
   wait_packing
   python3 benchmarks/baselines.py --out "$WORK/baselines" --specs "a3,${BASELINE_SPECS// /,}" > /dev/null
   ls "$WORK/baselines" | wc -l ;;
+perturbed)
+  # The methods under each observation perturbation (PERTURBS, default "noise:0.02 mask:0.3 stale:3"):
+  # PERTURB_SPECS (the fixed grid, A³ and the baselines that need no model of their own) on the nominal
+  # tasks, 1000 episodes, untimed, one process per (perturbation, task, method), at most 24 at once;
+  # then benchmarks/baselines.py --perturb P per perturbation (baselines_P.md). Done files are kept.
+  mkdir -p "$WORK/perturbed"
+  export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.02
+  PERTURB_SPECS=${PERTURB_SPECS:-"fixed-grid a3 ensemble autohorizon bid:weak=none a3:checks=invariance"}
+  for perturb in ${PERTURBS:-noise:0.02 mask:0.3 stale:3}; do
+    while [ "$(jobs -r | wc -l)" -gt 24 ]; do sleep 10; pack; done
+    evaluate_wave "$NOMINAL" "$PERTURB_SPECS" perturbed "$perturb"
+  done
+  wait_packing
+  specs=$(echo "$PERTURB_SPECS" | tr ' ' '\n' | grep -vx fixed-grid | paste -sd,)
+  for perturb in ${PERTURBS:-noise:0.02 mask:0.3 stale:3}; do
+    python3 benchmarks/baselines.py --out "$WORK/perturbed" --perturb "$perturb" --specs "$specs" > /dev/null
+  done
+  ls "$WORK/perturbed" | wc -l ;;
 perf)
   # a3_jax's compile variants under XLA's default flags (H = 10 every variant, then H = 20, 50 three
   # of them), then with command buffers that capture the loops too (CUDA graphs through XLA; H = 10),
@@ -236,7 +258,7 @@ delay)
   wait_packing
   python3 benchmarks/delay.py --tasks "" --out "$WORK/delay" > /dev/null
   ls "$WORK/delay" | wc -l ;;
-*) echo "unknown phase $PHASE (train, paper, tables, throughput, scale, ablation, sweep, determinism, determinism_cost, baselines, perf, torch, delay)"; exit 2 ;;
+*) echo "unknown phase $PHASE (train, paper, tables, throughput, scale, ablation, sweep, determinism, determinism_cost, baselines, perturbed, perf, torch, delay)"; exit 2 ;;
 esac
 pack
 echo "$PHASE done with $(left) s left"

@@ -221,6 +221,28 @@ def test_a_table_joins_a_group_of_baselines_run_beside_the_main_file(tmp_path):
     assert results_present(tmp_path, ["a3", "autohorizon"], ["metaworld/reach-v3"])[0] == {}
 
 
+def test_a_table_of_perturbed_runs_takes_only_that_perturbations_files(tmp_path):
+    from a3_jax.eval.run import results_name, results_paths, results_present
+
+    def write(specs, perturb=None, delay=0):
+        path = tmp_path / f"{results_name('push', specs, perturb, delay)}.json"
+        results.write(path, {"episodes": 4, "perturb": perturb or ""},
+                      [{"strategy": s, "perturb": perturb} for s in specs], None)
+        return path
+
+    clean, noisy = write(["fixed-grid", "a3"]), write(["fixed-grid", "a3"], "noise:0.02")
+    ensemble = write(["ensemble"], "noise:0.02")
+    write(["ensemble"], "mask:0.3")
+    write(["ensemble"], "noise:0.02", delay=2)  # a delayed run under the same perturbation is another setting
+    assert results_paths(tmp_path, "push", ["fixed-grid", "a3", "ensemble"], "noise:0.02") == [noisy, ensemble]
+    rows = results_present(tmp_path, ["fixed-grid", "a3", "ensemble"], perturb="noise:0.02")[0]["push"]
+    assert [r["strategy"] for r in rows] == ["fixed-grid", "a3", "ensemble"]
+    assert {r["perturb"] for r in rows} == {"noise:0.02"}
+    assert results_paths(tmp_path, "push", ["a3"]) == [clean]  # unperturbed by default
+    assert results_present(tmp_path, ["a3", "ensemble"])[0] == {}  # ensemble ran only under perturbations
+    assert results_present(tmp_path, ["a3", "ensemble"], perturb="stale:3")[0] == {}
+
+
 def test_reproducibility_counts_the_episodes_two_runs_disagree_on(tmp_path):
     module = benchmark_scripts.load("reproducibility")
     first = stats(wins=7)

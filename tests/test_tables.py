@@ -1,5 +1,6 @@
 """The benchmark tables (`a3_jax.eval.tables`) on constructed rows whose verdicts are known."""
 
+import benchmark_scripts
 import pytest
 
 from a3_jax.eval import results, tables
@@ -122,6 +123,9 @@ def test_baselines_table_pools_every_method_over_the_tasks_with_each_tasks_own_d
     assert "A³ wins (p = 0.008)" in text  # pooled: 8 discordant pairs, all A³'s: p = 2 / 2^8
     one, _ = tables.baselines_table({"push": summaries["push"]}, INFO)
     assert "pooled" not in one  # one task: nothing to pool
+    assert "perturbed" not in one.splitlines()[0]
+    noisy, _ = tables.baselines_table({"push": summaries["push"]}, {**INFO, "perturb": "noise:0.02"})
+    assert noisy.splitlines()[0] == "# Every commitment rule on one harness, observations perturbed by `noise:0.02`"
 
 
 def test_tiny_p_values_read_as_a_bound():
@@ -150,3 +154,30 @@ def test_paired_table_judges_every_method_against_the_first_per_task_and_pooled(
                                                                                         "0" * 16 + "1" * 4)))
     assert out["all tasks"][1]["vs_first"][1] < 0.05
     assert "`moh` (policy `moh_model`)" in text and text.count("| all tasks |") == 1
+
+
+def test_baselines_script_tables_the_runs_of_one_perturbation_into_files_of_their_own(tmp_path, monkeypatch):
+    import json
+    import sys
+
+    from a3_jax.eval.run import results_name
+
+    meta = {"device": "cpu", "platform": "cpu", "jax": "0.10", "date": "today", "episodes": 40, "default_horizon": 2}
+    for perturb, a3_outcomes in ((None, "1" * 40), ("noise:0.02", "1" * 30 + "0" * 10)):
+        results.write(tmp_path / f"{results_name('push', ['fixed-grid', 'a3'], perturb)}.json",
+                      {**meta, "perturb": perturb or ""}, grid() + [row("a3", a3_outcomes, 12.0)], None)
+    results.write(tmp_path / f"{results_name('push', ['ensemble'], 'noise:0.02')}.json",
+                  {**meta, "perturb": "noise:0.02"}, [row("ensemble", "1" * 39 + "0", 48.0)], None)
+    script = benchmark_scripts.load("baselines")
+    monkeypatch.setattr(sys, "argv", ["baselines.py", "--out", str(tmp_path), "--specs", "a3,ensemble",
+                                      "--tasks", "push", "--perturb", "noise:0.02"])
+    script.main()
+    table = json.loads((tmp_path / "baselines_noise-0.02.json").read_text())
+    assert table["meta"]["perturb"] == "noise:0.02" and (tmp_path / "baselines_noise-0.02.png").exists()
+    a3 = next(m for m in table["tasks"]["push"]["methods"] if m["method"] == "a3")
+    assert a3["success_rate"] == 0.75  # the perturbed run's A³, not the clean one's
+    assert not (tmp_path / "baselines.md").exists()  # the clean runs lack ensemble: no clean table
+    monkeypatch.setattr(sys, "argv", ["baselines.py", "--out", str(tmp_path), "--specs", "a3,ensemble",
+                                      "--tasks", "push"])
+    with pytest.raises(SystemExit, match="no task under .* has results for the fixed grid"):
+        script.main()

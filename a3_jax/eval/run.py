@@ -19,34 +19,35 @@ def results_name(task: str, specs: list[str], perturb: str | None, delay: int = 
     return "__".join(results.file_safe(p) for p in parts)
 
 
-def results_paths(out_dir: str | Path, task: str, specs: list[str]) -> list[Path]:
-    """The results files holding `task`'s `specs` (they may not exist): the file of all of them
-    together (`TASK__A+B.json`) if there is one; else, spec by spec, its own file (`TASK__A.json`,
-    e.g. run as parallel processes), or else another of the task's files whose name shows it ran the
-    spec among others (`TASK__C+A.json`: a group of baselines beside the main table's file), or else
-    the spec's own path, missing."""
+def results_paths(out_dir: str | Path, task: str, specs: list[str], perturb: str | None = None) -> list[Path]:
+    """The results files holding `task`'s `specs` under the perturbation `perturb` (None: none; they
+    may not exist): the file of all of them together (`TASK__A+B.json`, `TASK__noise-0.02__A+B.json`)
+    if there is one; else, spec by spec, its own file (`TASK__A.json`, e.g. run as parallel
+    processes), or else another of the task's files whose name shows it ran the spec among others
+    (`TASK__C+A.json`: a group of baselines beside the main table's file), or else the spec's own
+    path, missing. Files of another perturbation, or with an inference delay, are never taken."""
     out = Path(out_dir)
-    together = out / f"{results_name(task, specs, None)}.json"
+    together = out / f"{results_name(task, specs, perturb)}.json"
     if together.exists():
         return [together]
-    groups = _strategy_groups(out, task)
+    groups = _strategy_groups(out, task, perturb)
     paths = []
     for spec in specs:
-        own = out / f"{results_name(task, [spec], None)}.json"
+        own = out / f"{results_name(task, [spec], perturb)}.json"
         path = own if own.exists() else next((p for p, ran in groups.items() if results.file_safe(spec) in ran), own)
         if path not in paths:
             paths.append(path)
     return paths
 
 
-def _strategy_groups(out: Path, task: str) -> dict[Path, list[str]]:
-    """Each results file of `task` under `out` without perturbation or delay → the (file-safe)
-    strategy names its name lists."""
-    stem = f"{results.file_safe(task)}__"
+def _strategy_groups(out: Path, task: str, perturb: str | None) -> dict[Path, list[str]]:
+    """Each results file of `task` under `out` with exactly the perturbation `perturb` and no delay →
+    the (file-safe) strategy names its name lists."""
+    stem = "".join(f"{results.file_safe(part)}__" for part in (task, perturb) if part)
     groups = {}
     for path in sorted(out.glob(f"{stem}*.json")):
         names = path.stem[len(stem):]
-        if "__" not in names:  # a perturbed or delayed run has one more part
+        if "__" not in names:  # a run of another perturbation, or delayed, has one more part
             groups[path] = names.split("+")
     return groups
 
@@ -61,8 +62,8 @@ def table_tasks(text: str | None) -> list[str] | None:
     return [qualified(n) for n in MT10] if text == MT10_NAME else text.split(",")
 
 
-def results_present(out_dir: str | Path, specs: list[str],
-                    tasks: list[str] | None = None) -> tuple[dict[str, list[dict]], dict]:
+def results_present(out_dir: str | Path, specs: list[str], tasks: list[str] | None = None,
+                    perturb: str | None = None) -> tuple[dict[str, list[dict]], dict]:
     """The rows of every task's `specs` under `out_dir`, so a table can be built over several runs,
     and their provenance merged (`merged_meta`).
 
@@ -71,7 +72,8 @@ def results_present(out_dir: str | Path, specs: list[str],
     task that lacks any of them is left out. A row from a file whose meta names another policy than
     the task's first file carries `"policy"`. Every file's meta is returned merged (a table built from
     runs of two dates shows both), and each task's first file's under `info["tasks"][task]` (its
-    policy's `default_horizon` among them).
+    policy's `default_horizon` among them). `perturb`: the observation perturbation the runs were
+    under (`a3 eval --perturb`; None: unperturbed runs), as `results_paths` reads it.
     """
     if tasks is None:
         from a3_jax import envs
@@ -79,7 +81,7 @@ def results_present(out_dir: str | Path, specs: list[str],
         tasks = envs.names()
     per_task, metas, every_meta = {}, {}, []
     for task in tasks:
-        paths = results_paths(out_dir, task, specs)
+        paths = results_paths(out_dir, task, specs, perturb)
         if not all(path.exists() for path in paths):
             continue
         files = [results.read(path) for path in paths]

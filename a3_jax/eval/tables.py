@@ -217,13 +217,15 @@ def baselines_table(summaries: dict[str, dict], info: dict, a3_spec: str = "a3",
 
     Args:
       summaries: `baselines_summaries`.
-      info: the results' merged provenance.
+      info: the results' merged provenance; its `perturb`, where set, names the observation
+        perturbation the runs were under (in the title).
 
     Returns:
       `(markdown, {task: the summary with each method's numbers but not its per-episode outcomes,
       and "all": the pooled rows when there are several tasks})`.
     """
-    lines = ["# Every commitment rule on one harness", "",
+    perturb = info.get("perturb")
+    lines = ["# Every commitment rule on one harness" + (f", observations perturbed by `{perturb}`" if perturb else ""), "",
              f"Device: {info['device']} ({info['platform']}), jax {info['jax']}, {info['date']}; "
              f"{info['episodes']} episodes per cell, every method on the same episodes. Success ± half-width "
              "of the 95 % Wilson interval; l* = mean committed horizon; calls and NFE (velocity evaluations, "
