@@ -3,16 +3,20 @@
     python benchmarks/baselines.py --out benchmarks/results/baselines \
         --specs a3,ensemble,autohorizon,bid:weak=none,a3:checks=invariance,a3:cluster_method=none
     python benchmarks/baselines.py --out benchmarks/results/metaworld --tasks mt10 --specs ...   # MetaWorld
-    python benchmarks/baselines.py --out DIR --perturb noise:0.02 --specs ...   # runs of `a3 eval --perturb noise:0.02`
+    python benchmarks/baselines.py --out DIR --perturb none,noise:0.005,stale:2 --specs ...   # under perturbations
 
 Reads the results files under `--out` (one per task and strategy, `TASK__SPEC.json`, as
 `a3 eval --task TASK --strategy SPEC --out DIR` and `bash benchmarks/gpu_all.sh baselines` write
-them; the fixed grid `TASK__fixed-grid.json` among them; with `--perturb P`, the files of runs under
-that observation perturbation, `TASK__P__SPEC.json`, into `baselines_P.*`), takes the tasks that have
-every method, and writes `baselines.md` (per task: success ± 95 % interval, mean committed horizon, forward calls,
+them; the fixed grid `TASK__fixed-grid.json` among them), takes the tasks that have every method,
+and writes `baselines.md` (per task: success ± 95 % interval, mean committed horizon, forward calls,
 network evaluations and inference time per episode, A³'s paired verdict against each method; which
 method is best where and the cheapest tied with it), `baselines.json` and `baselines.png` (success
 against network evaluations per episode, every method, one panel per task).
+
+`--perturb P` tables the runs of `a3 eval --perturb P` instead (`TASK__P__SPEC.json`, P file-safe)
+into `baselines_P.*`. Several, `--perturb none,noise:0.005,stale:2` (`none`: the unperturbed runs),
+write each one's table and `robustness.md` + JSON: every method pooled over the tasks all of them
+have, a column per perturbation (`tables.robustness_table`).
 """
 
 import argparse
@@ -20,7 +24,7 @@ import json
 from pathlib import Path
 
 from a3_jax.eval import plots, results, tables
-from a3_jax.eval.run import results_present, table_tasks
+from a3_jax.eval.run import merged_meta, results_present, table_tasks
 
 SPECS = "a3,ensemble,autohorizon,bid:weak=none,a3:checks=invariance,a3:cluster_method=none,a3-released"
 
@@ -34,30 +38,56 @@ def main() -> None:
                         help="comma-separated tasks in table order, mt10 for MetaWorld's ten (default: the "
                              "MJX suite's)")
     parser.add_argument("--perturb", default=None,
-                        help="the observation perturbation of the runs to table, as given to a3 eval --perturb "
-                             "(default: the unperturbed runs)")
+                        help="the observation perturbation of the runs to table, as given to a3 eval --perturb, "
+                             "or several, comma-separated, `none` for the unperturbed runs; several also write "
+                             "robustness.md (default: the unperturbed runs)")
     args = parser.parse_args()
     specs, out = args.specs.split(","), Path(args.out)
     if args.a3 not in specs:
         parser.error(f"--a3 {args.a3!r} must be one of --specs")
     tasks = table_tasks(args.tasks)
-    per_task, info = results_present(out, ["fixed-grid", *specs], tasks, args.perturb)
-    if not per_task:
-        under = f" under --perturb {args.perturb}" if args.perturb else ""
-        raise SystemExit(f"no task under {out} has results{under} for the fixed grid and every one of {specs}")
-    if args.perturb:
-        info["perturb"] = args.perturb
-    stem = "baselines" + (f"_{results.file_safe(args.perturb)}" if args.perturb else "")
-    summaries = tables.baselines_summaries(per_task, info, specs, args.a3)
-    text, verdicts = tables.baselines_table(summaries, info, args.a3)
+    settings = ["" if p == "none" else p for p in (args.perturb or "none").split(",")]
+    found = {}
+    for perturb in settings:
+        per_task, info = results_present(out, ["fixed-grid", *specs], tasks, perturb or None)
+        if not per_task:
+            under = f" under --perturb {perturb}" if perturb else ""
+            raise SystemExit(f"no task under {out} has results{under} for the fixed grid and every one of {specs}")
+        if perturb:
+            info["perturb"] = perturb
+        found[perturb] = per_task, info
+        print(write_table(out, per_task, info, specs, args.a3))
+    if len(settings) > 1:
+        write_robustness(out, found, specs, args.a3)
+
+
+def write_table(out: Path, per_task: dict, info: dict, specs: list[str], a3: str) -> str:
+    """baselines[_P].{md,json,png} of one perturbation's runs (P = `info["perturb"]`, file-safe); the Markdown."""
+    perturb = info.get("perturb")
+    stem = "baselines" + (f"_{results.file_safe(perturb)}" if perturb else "")
+    summaries = tables.baselines_summaries(per_task, info, specs, a3)
+    text, verdicts = tables.baselines_table(summaries, info, a3)
     (out / f"{stem}.md").write_text(text)
     (out / f"{stem}.json").write_text(json.dumps(
         {"meta": {k: v for k, v in info.items() if k != "tasks"}, "tasks": verdicts}, indent=1))
-    under = f", observations {args.perturb}" if args.perturb else ""
+    under = f", observations {perturb}" if perturb else ""
     plots.baselines(summaries, out / f"{stem}.png", f"every method{under}, {info['episodes']} episodes a cell "
                                                     f"({info['device']})")
-    print(text)
+    return text
 
+
+def write_robustness(out: Path, found: dict[str, tuple[dict, dict]], specs: list[str], a3: str) -> None:
+    """robustness.{md,json}: every method pooled under each perturbation, over the tasks all of them have."""
+    common = [t for t in next(iter(found.values()))[0] if all(t in per_task for per_task, _ in found.values())]
+    if not common:
+        raise SystemExit(f"no task has results under every one of {list(found)}")
+    settings = {p: tables.baselines_summaries({t: per_task[t] for t in common}, info, specs, a3)
+                for p, (per_task, info) in found.items()}
+    info = merged_meta([m for per_task, info in found.values() for t, m in info["tasks"].items() if t in common])
+    text, pooled = tables.robustness_table(settings, info, a3)
+    (out / "robustness.md").write_text(text)
+    (out / "robustness.json").write_text(json.dumps({"meta": info, "tasks": common, "settings": pooled}, indent=1))
+    print(text)
 
 if __name__ == "__main__":
     main()

@@ -169,20 +169,20 @@ baselines)
   python3 benchmarks/baselines.py --out "$WORK/baselines" --specs "a3,${BASELINE_SPECS// /,}" > /dev/null
   ls "$WORK/baselines" | wc -l ;;
 perturbed)
-  # The methods under each observation perturbation (PERTURBS, default "noise:0.02 mask:0.3 stale:3"):
+  # The methods under each observation perturbation (PERTURBS, default "noise:0.005 stale:2 mask:0.1"):
   # PERTURB_SPECS (the fixed grid, A³ and the baselines that need no model of their own) on the nominal
   # tasks, 1000 episodes, untimed, one process per (perturbation, task, method), at most 24 at once;
   # then benchmarks/baselines.py --perturb P per perturbation (baselines_P.md). Done files are kept.
   mkdir -p "$WORK/perturbed"
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.02
   PERTURB_SPECS=${PERTURB_SPECS:-"fixed-grid a3 ensemble autohorizon bid:weak=none a3:checks=invariance"}
-  for perturb in ${PERTURBS:-noise:0.02 mask:0.3 stale:3}; do
+  for perturb in ${PERTURBS:-noise:0.005 stale:2 mask:0.1}; do
     while [ "$(jobs -r | wc -l)" -gt 24 ]; do sleep 10; pack; done
     evaluate_wave "$NOMINAL" "$PERTURB_SPECS" perturbed "$perturb"
   done
   wait_packing
   specs=$(echo "$PERTURB_SPECS" | tr ' ' '\n' | grep -vx fixed-grid | paste -sd,)
-  for perturb in ${PERTURBS:-noise:0.02 mask:0.3 stale:3}; do
+  for perturb in ${PERTURBS:-noise:0.005 stale:2 mask:0.1}; do
     python3 benchmarks/baselines.py --out "$WORK/perturbed" --perturb "$perturb" --specs "$specs" > /dev/null
   done
   ls "$WORK/perturbed" | wc -l ;;

@@ -181,3 +181,32 @@ def test_baselines_script_tables_the_runs_of_one_perturbation_into_files_of_thei
                                       "--tasks", "push"])
     with pytest.raises(SystemExit, match="no task under .* has results for the fixed grid"):
         script.main()
+    # Both settings: each one's table, and robustness.md side by side.
+    results.write(tmp_path / f"{results_name('push', ['ensemble'], None)}.json", meta,
+                  [row("ensemble", "1" * 40, 48.0)], None)
+    monkeypatch.setattr(sys, "argv", ["baselines.py", "--out", str(tmp_path), "--specs", "a3,ensemble",
+                                      "--tasks", "push", "--perturb", "none,noise:0.02"])
+    script.main()
+    assert (tmp_path / "baselines.md").exists() and (tmp_path / "baselines_noise-0.02.md").exists()
+    robust = json.loads((tmp_path / "robustness.json").read_text())
+    assert list(robust["settings"]) == ["", "noise:0.02"] and robust["tasks"] == ["push"]
+    a3_rates = [next(m for m in rows if m["method"] == "a3")["success_rate"] for rows in robust["settings"].values()]
+    assert a3_rates == [1.0, 0.75]
+    assert "| none | `noise:0.02` |" in (tmp_path / "robustness.md").read_text()
+
+
+def test_robustness_table_sets_each_perturbations_pooled_rows_side_by_side():
+    def setting(a3_outcomes):
+        per_task = {task: grid() + [row("a3", a3_outcomes, 12.0), row("ensemble", "1" * 20 + "0" * 20, 48.0)]
+                    for task in ("push", "stack")}
+        return tables.baselines_summaries(per_task, INFO, ["a3", "ensemble"])
+
+    text, pooled = tables.robustness_table({"": setting("1" * 40), "stale:2": setting("1" * 20 + "0" * 20)}, INFO)
+    line = next(l for l in text.splitlines() if l.startswith("| ensemble"))
+    # Clean: A³ 80/80 against ensemble's 40/80, all 40 discordant pairs A³'s; stale: the same outcomes, a tie.
+    assert line.count("A³ wins (p < 0.001)") == 1 and "tie (p = 1.000)" in line
+    assert "| **a3** | 100.0 ± " in text and "| none | `stale:2` |" in text
+    assert [m["method"] for m in pooled["stale:2"]][2:] == ["a3", "ensemble"]
+    assert pooled["stale:2"][2]["success_rate"] == 0.5
+    with pytest.raises(ValueError, match="not have the same tasks and methods"):
+        tables.robustness_table({"": setting("1" * 40), "mask:0.1": {"push": setting("1" * 40)["push"]}}, INFO)

@@ -1,5 +1,6 @@
 """The Markdown tables of the benchmarks, built from results rows: the main table, the A³ sweep,
-every method side by side (the baselines), and methods of separate runs paired episode by episode.
+every method side by side (the baselines, and pooled under each perturbation: robustness), and
+methods of separate runs paired episode by episode.
 
 The numbers come from `a3_jax.eval.evaluate` (verdicts, the best and held-out fixed horizons,
 `choose_on_even`); this module only assembles them per task and formats them, so
@@ -268,6 +269,47 @@ def baselines_table(summaries: dict[str, dict], info: dict, a3_spec: str = "a3",
               + "; ".join(f"{name} {t['A³ wins']} / {t['tie']} / {t['A³ loses']}" for name, t in counts.items())
               + "."]
     return "\n".join(lines) + "\n", verdicts
+
+
+def robustness_table(settings: dict[str, dict[str, dict]], info: dict, a3_spec: str = "a3",
+                     produced_by: str = "python benchmarks/baselines.py") -> tuple[str, dict]:
+    """Every method pooled over the same tasks under each observation perturbation, side by side: how
+    much of each method's success a perturbation takes, and whether A³ keeps its standing.
+
+    Args:
+      settings: perturbation spec ("" for none) → its `baselines_summaries`, each over the same tasks
+        and the same methods in the same order.
+      info: the results' merged provenance.
+
+    Returns:
+      `(markdown, {setting: the pooled rows, as the "all" entry of `baselines_table`'s JSON})`; a row
+      per method, a column per setting, each cell success ± 95 % half-width · l* · calls/episode ·
+      A³'s paired verdict on the setting's pooled episodes. ValueError when the settings' tasks or
+      methods differ.
+    """
+    shapes = {label: (list(s), [m["method"] for m in next(iter(s.values()))["methods"]]) for label, s in settings.items()}
+    if len({repr(shape) for shape in shapes.values()}) > 1:
+        raise ValueError(f"the settings do not have the same tasks and methods: {shapes}")
+    tasks, _ = next(iter(shapes.values()))
+    pooled_by = {label: pooled_methods(s, a3_spec) for label, s in settings.items()}
+    labels = [f"`{label}`" if label else "none" for label in settings]
+    lines = ["# Every commitment rule under observation perturbations", "",
+             f"Device: {info['device']} ({info['platform']}), jax {info['jax']}, {info['date']}; "
+             f"{info['episodes']} episodes per cell on each of {len(tasks)} tasks ({', '.join(tasks)}), pooled: "
+             "every method on the same episodes in every column (the perturbations change only what the "
+             "policy sees). Cell: success ± half-width of the 95 % Wilson interval · mean l* · calls/episode · "
+             f"`{a3_spec}`'s exact paired McNemar verdict against the method (win/loss at p < 0.05). Per task: "
+             f"each column's `baselines_P.md`. Produced by `{produced_by}`.", "",
+             "| method | " + " | ".join(labels) + " |", "| --- |" + " --- |" * len(labels)]
+    for i, method in enumerate(m["method"] for m in next(iter(pooled_by.values()))):
+        cells = []
+        for methods in pooled_by.values():
+            m = methods[i]
+            verdict_text = "" if m["vs_a3"] is None else f" · {_judged(m['vs_a3'])}"
+            cells.append(f"{_pct(m['row'])} · {m['row']['mean_horizon']:.2f} · {m['row']['forward_calls']:.1f}"
+                         + verdict_text)
+        lines.append(f"| {'**' + method + '**' if method == a3_spec else method} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n", {label: _pooled_verdicts(m) for label, m in zip(settings, pooled_by.values())}
 
 
 def pooled(rows: list[dict]) -> dict:
