@@ -171,20 +171,22 @@ baselines)
 perturbed)
   # The methods under each observation perturbation (PERTURBS, default "noise:0.005 stale:2 mask:0.1"):
   # PERTURB_SPECS (the fixed grid, A³ and the baselines that need no model of their own) on the nominal
-  # tasks, 1000 episodes, untimed, one process per (perturbation, task, method), at most 24 at once;
-  # then benchmarks/baselines.py --perturb P per perturbation (baselines_P.md). Done files are kept.
+  # tasks, 1000 episodes, untimed, one process per (perturbation, task, method), at most 24 at once,
+  # and the same methods unperturbed (the grid and A³ copied from main_table_gpu/); then
+  # benchmarks/baselines.py --perturb none,P,…: baselines_P.md per perturbation and robustness.md.
   mkdir -p "$WORK/perturbed"
+  cp -n benchmarks/results/main_table_gpu/*__{fixed-grid,a3}.json "$WORK/perturbed/"
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.02
   PERTURB_SPECS=${PERTURB_SPECS:-"fixed-grid a3 ensemble autohorizon bid:weak=none a3:checks=invariance"}
-  for perturb in ${PERTURBS:-noise:0.005 stale:2 mask:0.1}; do
+  PERTURBS=${PERTURBS:-"noise:0.005 stale:2 mask:0.1"}
+  for perturb in $PERTURBS; do
     while [ "$(jobs -r | wc -l)" -gt 24 ]; do sleep 10; pack; done
     evaluate_wave "$NOMINAL" "$PERTURB_SPECS" perturbed "$perturb"
   done
+  evaluate_wave "$NOMINAL" "$PERTURB_SPECS" perturbed
   wait_packing
   specs=$(echo "$PERTURB_SPECS" | tr ' ' '\n' | grep -vx fixed-grid | paste -sd,)
-  for perturb in ${PERTURBS:-noise:0.005 stale:2 mask:0.1}; do
-    python3 benchmarks/baselines.py --out "$WORK/perturbed" --perturb "$perturb" --specs "$specs" > /dev/null
-  done
+  python3 benchmarks/baselines.py --out "$WORK/perturbed" --perturb "none,${PERTURBS// /,}" --specs "$specs" > /dev/null
   ls "$WORK/perturbed" | wc -l ;;
 perf)
   # a3_jax's compile variants under XLA's default flags (H = 10 every variant, then H = 20, 50 three

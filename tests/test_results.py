@@ -375,3 +375,16 @@ def test_table_tasks_expand_mt10_and_split_lists():
     assert table_tasks("push,stack") == ["push", "stack"]
     mt10 = table_tasks("mt10")
     assert len(mt10) == 10 and mt10[0] == "metaworld/reach-v3"
+
+
+def test_a_table_refuses_to_join_files_of_different_episodes(tmp_path):
+    from a3_jax.eval.run import results_name, results_present
+
+    results.write(tmp_path / f"{results_name('push', ['fixed-grid', 'a3'], None)}.json",
+                  {"episodes": 1000, "seed": 0}, [{"strategy": "a3"}], None)
+    results.write(tmp_path / f"{results_name('push', ['ensemble'], None)}.json",
+                  {"episodes": 2, "seed": 0}, [{"strategy": "ensemble"}], None)
+    with pytest.raises(ValueError, match=r"push: the results files are not of the same episodes \(episodes: "
+                                         r"push__fixed-grid\+a3.json 1000, push__ensemble.json 2\)"):
+        results_present(tmp_path, ["a3", "ensemble"])
+    assert list(results_present(tmp_path, ["a3"])[0]) == ["push"]  # one file alone is fine

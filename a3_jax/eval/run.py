@@ -73,7 +73,8 @@ def results_present(out_dir: str | Path, specs: list[str], tasks: list[str] | No
     the task's first file carries `"policy"`. Every file's meta is returned merged (a table built from
     runs of two dates shows both), and each task's first file's under `info["tasks"][task]` (its
     policy's `default_horizon` among them). `perturb`: the observation perturbation the runs were
-    under (`a3 eval --perturb`; None: unperturbed runs), as `results_paths` reads it.
+    under (`a3 eval --perturb`; None: unperturbed runs), as `results_paths` reads it. ValueError when
+    a task's files differ in episode count, seed or perturbation (their rows would not pair).
     """
     if tasks is None:
         from a3_jax import envs
@@ -85,6 +86,7 @@ def results_present(out_dir: str | Path, specs: list[str], tasks: list[str] | No
         if not all(path.exists() for path in paths):
             continue
         files = [results.read(path) for path in paths]
+        _check_same_episodes(task, paths, [f["meta"] for f in files])
         rows, policy = {}, files[0]["meta"].get("policy")
         for f in files:  # a row from a run of another policy (a baseline's own model) says so
             other = f["meta"].get("policy")
@@ -96,6 +98,16 @@ def results_present(out_dir: str | Path, specs: list[str], tasks: list[str] | No
     info = merged_meta(every_meta)
     info["tasks"] = metas
     return per_task, info
+
+
+def _check_same_episodes(task: str, paths: list[Path], metas: list[dict]) -> None:
+    """ValueError when two of a task's files were not run on the same episodes: their episode count,
+    seed or perturbation differ (a key a file lacks is not compared), so their rows cannot be paired."""
+    for key in ("episodes", "seed", "perturb"):
+        given = {path.name: str(m[key]) for path, m in zip(paths, metas) if key in m}
+        if len(set(given.values())) > 1:
+            raise ValueError(f"{task}: the results files are not of the same episodes ({key}: "
+                             + ", ".join(f"{name} {value}" for name, value in given.items()) + ")")
 
 
 def paired_methods(methods: list[tuple[str, str]],
