@@ -287,11 +287,11 @@ def robustness_table(settings: dict[str, dict[str, dict]], info: dict, a3_spec: 
       A³'s paired verdict on the setting's pooled episodes. ValueError when the settings' tasks or
       methods differ.
     """
-    shapes = {label: (list(s), [m["method"] for m in next(iter(s.values()))["methods"]]) for label, s in settings.items()}
+    pooled_by = {label: pooled_methods(s, a3_spec) for label, s in settings.items()}
+    shapes = {label: (list(settings[label]), [m["method"] for m in methods]) for label, methods in pooled_by.items()}
     if len({repr(shape) for shape in shapes.values()}) > 1:
         raise ValueError(f"the settings do not have the same tasks and methods: {shapes}")
     tasks, _ = next(iter(shapes.values()))
-    pooled_by = {label: pooled_methods(s, a3_spec) for label, s in settings.items()}
     labels = [f"`{label}`" if label else "none" for label in settings]
     lines = ["# Every commitment rule under observation perturbations", "",
              f"Device: {info['device']} ({info['platform']}), jax {info['jax']}, {info['date']}; "
