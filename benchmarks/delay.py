@@ -8,7 +8,8 @@ rerun after a cut-off call does only what is missing; a (task, d) cut off midway
 finished strategies). Then, from every results file under `--out` (so
 tasks run as separate processes, one `--tasks` each, merge; `--tasks ""` only rebuilds):
 `delay.md` (success ± 95 % half-width and forward calls per episode, per task, strategy and d,
-with the paired McNemar p of A³ against RTC at the same d), `delay.json` and `delay.png`.
+with the paired McNemar p of A³ against RTC and against fixed at the same d; with several tasks,
+every task pooled), `delay.json` and `delay.png`.
 
     python benchmarks/delay.py --tasks pick_place --episodes 16 --out /tmp/delay       # CPU, tiny
     python benchmarks/delay.py --episodes 1000 --out benchmarks/results/delay          # GPU
@@ -52,34 +53,51 @@ def collect(out: Path) -> tuple[list[dict], dict]:
 
 
 def markdown(rows: list[dict], info: dict) -> str:
-    """The table: one row per (task, strategy), one column per delay."""
+    """The table: one row per (task, strategy), one column per delay; with several tasks, one more
+    row per kind pooled over them (`tables.pooled`: their episodes concatenated, still paired), at
+    each d every task has."""
     from a3_jax.eval.results import mcnemar_p
+    from a3_jax.eval.tables import pooled
 
     delays = sorted({r["delay"] for r in rows})
-    at = {(r["task"], r["strategy"], r["delay"]): r for r in rows}
+    tasks = list(dict.fromkeys(r["task"] for r in rows))
+    at = {(r["task"], r["kind"], r["delay"]): r for r in rows}
+
+    def p_value(a3: dict, other: dict | None) -> str:
+        if other is None or not a3.get("outcomes") or not other.get("outcomes"):
+            return "–"
+        return f"{mcnemar_p(a3['outcomes'], other['outcomes']):.3f}"
+
+    def cell(row: dict | None, of: dict) -> str:
+        if row is None:
+            return "–"
+        text = f"{100 * row['success_rate']:.1f} ± {50 * (row['ci95_high'] - row['ci95_low']):.1f} · {row['forward_calls']:.1f}"
+        if row["kind"] != "a3":
+            return text
+        return text + f" · p = {p_value(row, of.get('rtc'))} (RTC), {p_value(row, of.get('fixed'))} (fixed)"
+
     lines = ["# Success against inference delay", "",
              f"Device: {info.get('device', '?')} ({info.get('platform', '?')}), jax {info.get('jax', '?')}, "
              f"{info.get('date', '?')}; {info.get('episodes', '?')} episodes per cell, every strategy on the "
              "same episodes. Each decision is computed while the previous one executes, for d control "
              "steps (docs/eval.md, \"Inference delay\"). Cell: success % ± 95 % half-width (Wilson) · "
-             "forward calls per episode; for A³, p is the exact paired McNemar test against `rtc:L` at the "
-             "same d. Produced by `python benchmarks/delay.py`.", "",
+             "forward calls per episode; for A³, p is the exact paired McNemar test against `rtc:L` and "
+             "against `fixed:L` at the same d. All tasks: every task's episodes pooled (paired), at the d "
+             "every task has. Produced by `python benchmarks/delay.py`.", "",
              "| task | strategy | " + " | ".join(f"d = {d}" for d in delays) + " |",
              "| --- | --- |" + " --- |" * len(delays)]
-    for task, name in dict.fromkeys((r["task"], r["strategy"]) for r in rows):
-        cells = []
-        for d in delays:
-            row = at.get((task, name, d))
-            if row is None:
-                cells.append("–")
-                continue
-            cell = (f"{100 * row['success_rate']:.1f} ± {50 * (row['ci95_high'] - row['ci95_low']):.1f} · "
-                    f"{row['forward_calls']:.1f}")
-            rtc = next((r for (t, _, e), r in at.items() if t == task and e == d and r["kind"] == "rtc"), None)
-            if row["kind"] == "a3" and rtc is not None and row.get("outcomes") and rtc.get("outcomes"):
-                cell += f" · p = {mcnemar_p(row['outcomes'], rtc['outcomes']):.3f}"
-            cells.append(cell)
+    for task, kind, name in dict.fromkeys((r["task"], r["kind"], r["strategy"]) for r in rows):
+        cells = [cell(at.get((task, kind, d)), {k: at.get((task, k, d)) for k in KINDS}) for d in delays]
         lines.append(f"| {task} | `{name}` | " + " | ".join(cells) + " |")
+    if len(tasks) > 1:
+        for kind in KINDS:
+            merged = {d: {k: pooled([at[t, k, d] for t in tasks]) if all((t, k, d) in at for t in tasks) else None
+                          for k in KINDS} for d in delays}
+            if all(m[kind] is None for m in merged.values()):
+                continue
+            name = {"fixed": "fixed:L", "rtc": "rtc:L", "a3": "a3"}[kind]
+            cells = [cell({**m[kind], "kind": kind} if m[kind] else None, m) for m in merged.values()]
+            lines.append(f"| all tasks, pooled | `{name}` | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 

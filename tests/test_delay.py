@@ -422,6 +422,19 @@ def test_benchmark_table_and_plot_from_results_files(tmp_path):
                                                            ("rtc:3", 2), ("a3", 0), ("a3", 2)]
     table = bench.markdown(rows, info)
     assert "| d = 0 | d = 2 |" in table and "| stack | `a3` | 100.0 ±" in table
-    assert table.count("p = ") == 2  # A³ against RTC at each d
+    assert table.count("p = ") == 2  # A³ against RTC and fixed at each d
     assert "| stack | `fixed:3` | 100.0" in table and " 25.0 ±" in table
+    assert "| all tasks, pooled |" not in table  # one task
     assert plots.success_vs_delay(rows, tmp_path / "delay.png").stat().st_size > 1000
+    # A second task, only at d = 2: pooled rows at d = 2 (the d both tasks have), "–" at d = 0.
+    rows2 = [results.summarize(stats(w), strategies.parse(name, policy), task="push", delay=2)
+             for w, name in zip((8, 8, 1), bench.specs(3))]
+    results.write(tmp_path / "push_2.json", {"episodes": 8, "task": "push"}, rows2)
+    table = bench.markdown(*bench.collect(tmp_path))
+    line = next(l for l in table.splitlines() if l.startswith("| all tasks, pooled | `a3`"))
+    # Successes of 16: A³ 7 + 1, RTC 5 + 8, fixed 2 + 8; p on the outcomes concatenated stack then push.
+    a3_out, rtc_out, fixed_out = ("1" * 7 + "0", "1" + "0" * 7), ("1" * 5 + "000", "1" * 8), ("11" + "0" * 6, "1" * 8)
+    assert line.startswith("| all tasks, pooled | `a3` | – | 50.0 ± ")
+    assert f"p = {results.mcnemar_p(''.join(a3_out), ''.join(rtc_out)):.3f} (RTC), " \
+           f"{results.mcnemar_p(''.join(a3_out), ''.join(fixed_out)):.3f} (fixed)" in line
+    assert "| all tasks, pooled | `fixed:L` | – | 62.5 ± " in table
