@@ -55,17 +55,18 @@ def main() -> None:
             raise SystemExit(f"no task under {out} has results{under} for the fixed grid and every one of {specs}")
         if perturb:
             info["perturb"] = perturb
-        found[perturb] = per_task, info
-        print(write_table(out, per_task, info, specs, args.a3))
+        summaries = tables.baselines_summaries(per_task, info, specs, args.a3)
+        print(write_table(out, summaries, info, args.a3))
+        found[perturb] = summaries, info
     if len(settings) > 1:
-        write_robustness(out, found, specs, args.a3)
+        write_robustness(out, found, args.a3)
 
 
-def write_table(out: Path, per_task: dict, info: dict, specs: list[str], a3: str) -> str:
-    """baselines[_P].{md,json,png} of one perturbation's runs (P = `info["perturb"]`, file-safe); the Markdown."""
+def write_table(out: Path, summaries: dict, info: dict, a3: str) -> str:
+    """baselines[_P].{md,json,png} of one perturbation's `baselines_summaries` (P = `info["perturb"]`,
+    file-safe); the Markdown."""
     perturb = info.get("perturb")
     stem = "baselines" + (f"_{results.file_safe(perturb)}" if perturb else "")
-    summaries = tables.baselines_summaries(per_task, info, specs, a3)
     text, verdicts = tables.baselines_table(summaries, info, a3)
     (out / f"{stem}.md").write_text(text)
     (out / f"{stem}.json").write_text(json.dumps(
@@ -76,18 +77,19 @@ def write_table(out: Path, per_task: dict, info: dict, specs: list[str], a3: str
     return text
 
 
-def write_robustness(out: Path, found: dict[str, tuple[dict, dict]], specs: list[str], a3: str) -> None:
-    """robustness.{md,json}: every method pooled under each perturbation, over the tasks all of them have."""
-    common = [t for t in next(iter(found.values()))[0] if all(t in per_task for per_task, _ in found.values())]
+def write_robustness(out: Path, found: dict[str, tuple[dict, dict]], a3: str) -> None:
+    """robustness.{md,json}: every method pooled under each perturbation (`found`: perturbation →
+    its summaries and info), over the tasks all of them have."""
+    common = [t for t in next(iter(found.values()))[0] if all(t in summaries for summaries, _ in found.values())]
     if not common:
         raise SystemExit(f"no task has results under every one of {list(found)}")
-    settings = {p: tables.baselines_summaries({t: per_task[t] for t in common}, info, specs, a3)
-                for p, (per_task, info) in found.items()}
-    info = merged_meta([m for per_task, info in found.values() for t, m in info["tasks"].items() if t in common])
+    settings = {p: {t: summaries[t] for t in common} for p, (summaries, _) in found.items()}
+    info = merged_meta([m for _, info in found.values() for t, m in info["tasks"].items() if t in common])
     text, pooled = tables.robustness_table(settings, info, a3)
     (out / "robustness.md").write_text(text)
     (out / "robustness.json").write_text(json.dumps({"meta": info, "tasks": common, "settings": pooled}, indent=1))
     print(text)
+
 
 if __name__ == "__main__":
     main()

@@ -90,13 +90,13 @@ def markdown(rows: list[dict], info: dict) -> str:
         cells = [cell(at.get((task, kind, d)), {k: at.get((task, k, d)) for k in KINDS}) for d in delays]
         lines.append(f"| {task} | `{name}` | " + " | ".join(cells) + " |")
     if len(tasks) > 1:
+        merged = {d: {k: {**pooled([at[t, k, d] for t in tasks]), "kind": k} if all((t, k, d) in at for t in tasks)
+                      else None for k in KINDS} for d in delays}
         for kind in KINDS:
-            merged = {d: {k: pooled([at[t, k, d] for t in tasks]) if all((t, k, d) in at for t in tasks) else None
-                          for k in KINDS} for d in delays}
             if all(m[kind] is None for m in merged.values()):
                 continue
             name = {"fixed": "fixed:L", "rtc": "rtc:L", "a3": "a3"}[kind]
-            cells = [cell({**m[kind], "kind": kind} if m[kind] else None, m) for m in merged.values()]
+            cells = [cell(m[kind], m) for m in merged.values()]
             lines.append(f"| all tasks, pooled | `{name}` | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

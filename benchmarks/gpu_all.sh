@@ -15,7 +15,8 @@
 #               table's grid and A³ (benchmarks/baselines.py builds baselines.md), then A³ at wider δ
 #               and with the paper's W4A4 verifier.
 #   perturbed   the fixed grid, A³ and the baselines under each observation perturbation (noise, mask,
-#               stale) on the nominal tasks, 1000 episodes (baselines_P.md per perturbation).
+#               stale) and unperturbed on the nominal tasks, 1000 episodes (baselines_P.md per
+#               perturbation, robustness.md side by side).
 #   perf        timed, the device to itself: a3_jax's decision under its compile variants, the card's
 #               rates and a kernel profile (benchmarks/perf.py), large preset, H = 10, 20, 50, K = 8.
 #   torch       timed: its PyTorch peer (benchmarks/torch_reference.py: eager, torch.compile, CUDA
