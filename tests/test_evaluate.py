@@ -49,6 +49,23 @@ def test_latency_is_measured_and_gives_inference_time():
         rows[0]["latency_ms"] / 1e3 * rows[0]["forward_calls"])
 
 
+def test_strategy_line_comes_before_its_latency_is_measured(monkeypatch, tmp_path):
+    """The line is a strategy's first result on screen, so the latency column (a compile and 20 timed
+    calls) waits until it is printed; the resumable last block is saved with its latency."""
+    from a3_jax.eval import evaluate as module
+    events, measure = [], module.decision_latency
+    monkeypatch.setattr(module, "decision_latency",
+                        lambda *a, **k: events.append("latency") or measure(*a, **k))
+    env, policy = PointReach(episode_length=8), PointPolicy(horizon=4)
+    rows, _, _ = evaluate(env, None, [Fixed(policy, 2), Fixed(policy, 4)], episodes=4, key=jax.random.key(1),
+                          block_episodes=2, resume_dir=tmp_path, progress=lambda line: events.append(line[:7]))
+    assert events == ["fixed:2", "latency", "fixed:4", "latency"]
+    again, _, _ = evaluate(env, None, [Fixed(policy, 2), Fixed(policy, 4)], episodes=4, key=jax.random.key(1),
+                           block_episodes=2, resume_dir=tmp_path, progress=lambda line: events.append(line))
+    assert "latency" not in events[4:] and all("2 of 2 blocks resumed" in line for line in events[4:])
+    assert [r["latency_ms"] for r in again] == [r["latency_ms"] for r in rows]
+
+
 # What `evaluate(env, policy, None, NAMES, episodes=6, key=jax.random.key(0), num_steps=N)` gave
 # before strategies were values (commit 19fca11, the string path), N = 10 and N = 5: per row the
 # outcomes, mean horizon, forward calls, NFE per episode, mean steps and horizon histogram.

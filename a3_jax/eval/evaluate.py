@@ -161,41 +161,44 @@ def evaluate(env, params, strategies: Sequence[Strategy], *, episodes: int, key:
                            sharded=sharded, capacity=capacity, observe=observe,
                            trace_envs=0 if grid or block else trace_envs, delay=delay)
                 wall = time.perf_counter() - start
-                latency = None
-                if time_decisions and block == len(ranges) - 1:
-                    if sample_obs is None:
-                        first_obs = env.reset(jax.random.key(0)).obs
-                        sample_obs = first_obs if observe is None else observe(first_obs)
-                    latency = decision_latency(strategy, params, sample_obs, jax.random.key(1), delay=delay)
                 traced = trace_envs and not grid and block == 0
                 unit = Unit(out.stats, out.trace if traced else None, int(out.spent), int(out.needed),
-                            wall, latency)
-                if store is not None and processes.is_writer():
+                            wall, None)
+                # The last block is saved once its latency is measured, after the strategy's line.
+                if store is not None and processes.is_writer() and not (time_decisions and block == len(ranges) - 1):
                     store.save(index, name, block, unit)
                 parts.append(unit)
                 bar.update(num_envs)
             stats = EpisodeStats(*(np.concatenate([np.asarray(getattr(u.stats, f)) for u in parts])
                                    for f in EpisodeStats._fields))
             timings[name] = sum(u.wall_s for u in parts)
-            latency = parts[-1].latency_s
             spent, needed = sum(u.spent for u in parts), sum(u.needed for u in parts)
             waste = {"spent": spent, "needed": needed, "waste": spent / max(needed, 1)}
+            summary = None if grid else results.summarize(stats, strategy, **fields)
+            stopped = int(np.count_nonzero(stats.failure))
+            outcome = "" if grid else f": {100 * summary['success_rate']:.1f} % success, l* {summary['mean_horizon']:.2f}"
+            progress(f"{name}: {episodes * per} episodes in {timings[name]:.1f} s{outcome} "
+                     f"(waste {waste['waste']:.2f})"
+                     + (f"; {resumed} of {len(ranges)} blocks resumed" if resumed else "")
+                     + (f"; {stopped} stopped: the policy emitted non-finite actions" if stopped else ""))
+            if time_decisions and parts[-1].latency_s is None:  # timed after the line, so it shows early
+                if sample_obs is None:
+                    first_obs = env.reset(jax.random.key(0)).obs
+                    sample_obs = first_obs if observe is None else observe(first_obs)
+                latency = decision_latency(strategy, params, sample_obs, jax.random.key(1), delay=delay)
+                parts[-1] = parts[-1]._replace(latency_s=latency)
+                if store is not None and processes.is_writer():
+                    store.save(index, name, len(ranges) - 1, parts[-1])
+            latency = parts[-1].latency_s
             if grid:
                 horizons = np.asarray(grid_states(h, episodes * h)[1])
                 for l, part in results.split_by(stats, horizons).items():
                     fixed = Fixed(strategy.policy, l, strategy.num_steps)
                     rows.append(results.with_latency(results.summarize(part, fixed, **fields), latency))
             else:
-                rows.append({**results.with_latency(results.summarize(stats, strategy, **fields), latency),
-                             **waste})
+                rows.append({**results.with_latency(summary, latency), **waste})
                 if trace_envs:
                     traces[name] = {k: np.asarray(v) for k, v in parts[0].trace._asdict().items()}
-            stopped = int(np.count_nonzero(stats.failure))
-            outcome = "" if grid else f": {100 * rows[-1]['success_rate']:.1f} % success, l* {rows[-1]['mean_horizon']:.2f}"
-            progress(f"{name}: {episodes * per} episodes in {timings[name]:.1f} s{outcome} "
-                     f"(waste {waste['waste']:.2f})"
-                     + (f"; {resumed} of {len(ranges)} blocks resumed" if resumed else "")
-                     + (f"; {stopped} stopped: the policy emitted non-finite actions" if stopped else ""))
     return rows, traces, timings
 
 
