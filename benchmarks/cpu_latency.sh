@@ -6,6 +6,9 @@
 #   xla-defaults   XLA's own defaults (both of those on)
 #   one-thread     the default flags and Eigen single-threaded (--xla_cpu_multi_thread_eigen=false)
 #   bfloat16       the default flags, the policy computing in bf16 from the same weights
+#   xnnpack        the default flags and XNNPACK for XLA's dots (--xla_cpu_use_xnnpack, dot fusions)
+#   onednn         the default flags and oneDNN (--xla_cpu_use_onednn; its dot fusions fail to compile here)
+#   fast-math      the default flags and LLVM fast math (--xla_cpu_enable_fast_math)
 # Usage, from the repository root:  bash benchmarks/cpu_latency.sh [POLICY] [REPEATS] [OUT_DIR]
 # (default pick_place, `a3 demo`'s task; 100 timed calls after 2 warm-up calls; one JSON a setting).
 set -euo pipefail
@@ -24,3 +27,6 @@ run default ""
 run xla-defaults "--xla_cpu_use_fusion_emitters=true --xla_cpu_enable_concurrency_optimized_scheduler=true"
 run one-thread "--xla_cpu_multi_thread_eigen=false"
 run bfloat16 "" --dtype bfloat16
+run xnnpack "--xla_cpu_use_xnnpack=true --xla_cpu_experimental_xnn_fusion_type=LIBRARY_FUSION_TYPE_INDIVIDUAL_DOT"
+run onednn "--xla_cpu_use_onednn=true"
+run fast-math "--xla_cpu_enable_fast_math=true"

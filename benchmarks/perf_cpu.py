@@ -5,6 +5,7 @@ first `a3 eval` result ≤ 30 s, `commit` of the bundled policy ≤ 20 ms on a 2
     python benchmarks/startup.py --source before=/tmp/a3_before --source after=.
     python benchmarks/startup.py --source after=. --out benchmarks/results/startup_cpu_idle.json  # nothing else running
     bash benchmarks/cpu_latency.sh
+    bash benchmarks/cpu_latency.sh pick_place 100 benchmarks/results/perf_cpu_latency_idle  # nothing else running
     python benchmarks/perf_cpu.py
 """
 
@@ -66,6 +67,8 @@ def main() -> None:
     parser.add_argument("--idle", default="benchmarks/results/startup_cpu_idle.json",
                         help="startup.py's file of the current tree on an otherwise idle machine (skipped if absent)")
     parser.add_argument("--latency", default="benchmarks/results/perf_cpu_latency")
+    parser.add_argument("--idle-latency", default="benchmarks/results/perf_cpu_latency_idle",
+                        help="cpu_latency.sh's files on an otherwise idle machine (skipped if absent)")
     parser.add_argument("--out", default="benchmarks/results/perf_cpu")
     parser.add_argument("--notes", default=None, help="a Markdown file of remarks, appended to the page")
     args = parser.parse_args()
@@ -84,14 +87,23 @@ def main() -> None:
                       "best_unroll": best["unroll"]},
     }
     idle = json.loads(Path(args.idle).read_text()) if Path(args.idle).exists() else None
-    if idle is not None:
-        row = idle["rows"][0]
-        summary["idle"] = {"help_s": row["help_s"]["median_s"],
-                           "first_result_s": {"cold": row["eval_cold"]["first_result_s"],
-                                              "warm": row["eval_warm"]["first_result_s"]}}
-    idle_section = [] if idle is None else [
-        f"## Start-up on an idle machine (`startup.py --source {idle['rows'][0]['source']}=.`, {idle['meta']['date']}, "
-        f"nothing else running; load in the last column)", "", *startup_table(idle), ""]
+    idle_latency = latency_rows(Path(args.idle_latency)) if Path(args.idle_latency).is_dir() else []
+    idle_section = []
+    if idle is not None:  # the slowest of the current tree's runs, if there are several
+        rows = [r for r in idle["rows"] if r["source"] == "after"] or idle["rows"][:1]
+        summary["idle"] = {"help_s": max(r["help_s"]["median_s"] for r in rows),
+                           "first_result_s": {kind: max(r[f"eval_{kind}"]["first_result_s"] for r in rows)
+                                              for kind in ("cold", "warm")}}
+        idle_section = [f"## Start-up on an idle machine (`startup.py`, {idle['meta']['date']}, nothing else running; "
+                        f"{idle['meta'].get('runs', 'one run')}; load in the last column)", "",
+                        *startup_table(idle), ""]
+    if idle_latency:
+        summary.setdefault("idle", {})["commit_ms"] = {
+            "default": min(r["commit_ms"] for r in idle_latency if r["setting"] == "default"),
+            "best": min(r["commit_ms"] for r in idle_latency),
+            "best_setting": min(idle_latency, key=lambda r: r["commit_ms"])["setting"]}
+        idle_section += ["## `commit` latency on an idle machine (`cpu_latency.sh pick_place 100 "
+                         f"{args.idle_latency}`, nothing else running)", "", *latency_table(idle_latency), ""]
     meta = startup["meta"]
     md = [f"# CPU start-up and latency ({meta['machine']}; jax {meta['jax']}, {meta['date']})", "",
           f"Targets: `a3 --help` ≤ {TARGETS['help_s']:g} s, first `a3 eval` result ≤ {TARGETS['first_result_s']:g} s, "
@@ -110,7 +122,8 @@ def main() -> None:
     out = Path(args.out)
     out.with_suffix(".md").write_text("\n".join(md))
     out.with_suffix(".json").write_text(json.dumps({"meta": meta, "summary": summary, "targets": TARGETS,
-                                                    "startup": startup["rows"], "help": help_only, "idle": idle, "latency": latency}, indent=1))
+                                                    "startup": startup["rows"], "help": help_only, "idle": idle, "latency": latency,
+                                                    "idle_latency": idle_latency}, indent=1))
     print(f"wrote {out.with_suffix('.md')} and {out.with_suffix('.json')}")
 
 
