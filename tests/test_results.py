@@ -363,7 +363,7 @@ def test_paired_methods_join_runs_of_other_directories_and_refuse_other_episodes
     assert {r["policy"] for r in per_task["metaworld/reach-v3"]} == {"mt10_moh"}
     assert info["episodes"] == "2"
     write("other_seed", "moh", [{"strategy": "moh", "outcomes": "00"}], seed=0)
-    with pytest.raises(ValueError, match="not of the same episodes .seed 0 / 1000"):
+    with pytest.raises(ValueError, match=r"reach-v3: the results files are not of the same episodes \(seed: model 1000, other_seed 0\)"):
         paired_methods([(tmp_path / "model", "a3"), (tmp_path / "other_seed", "moh")], ["metaworld/reach-v3"])
     assert paired_methods([(tmp_path / "model", "a3"), (tmp_path / "none", "moh")], ["metaworld/reach-v3"])[0] == {}
 

@@ -86,7 +86,7 @@ def results_present(out_dir: str | Path, specs: list[str], tasks: list[str] | No
         if not all(path.exists() for path in paths):
             continue
         files = [results.read(path) for path in paths]
-        _check_same_episodes(task, paths, [f["meta"] for f in files])
+        _check_same_episodes(task, [path.name for path in paths], [f["meta"] for f in files])
         rows, policy = {}, files[0]["meta"].get("policy")
         for f in files:  # a row from a run of another policy (a baseline's own model) says so
             other = f["meta"].get("policy")
@@ -100,14 +100,15 @@ def results_present(out_dir: str | Path, specs: list[str], tasks: list[str] | No
     return per_task, info
 
 
-def _check_same_episodes(task: str, paths: list[Path], metas: list[dict]) -> None:
-    """ValueError when two of a task's files were not run on the same episodes: their episode count,
-    seed or perturbation differ (a key a file lacks is not compared), so their rows cannot be paired."""
-    for key in ("episodes", "seed", "perturb"):
-        given = {path.name: str(m[key]) for path, m in zip(paths, metas) if key in m}
-        if len(set(given.values())) > 1:
+def _check_same_episodes(task: str, labels: list[str], metas: list[dict]) -> None:
+    """ValueError when two of a task's files (named by `labels` in the message) were not run on the
+    same episodes: their task, episode count, seed or perturbation differ (a key a file lacks is not
+    compared), so their rows cannot be paired."""
+    for key in ("task", "episodes", "seed", "perturb"):
+        given = [(label, str(m[key])) for label, m in zip(labels, metas) if key in m]
+        if len({value for _, value in given}) > 1:
             raise ValueError(f"{task}: the results files are not of the same episodes ({key}: "
-                             + ", ".join(f"{name} {value}" for name, value in given.items()) + ")")
+                             + ", ".join(f"{label} {value}" for label, value in given) + ")")
 
 
 def paired_methods(methods: list[tuple[str, str]],
@@ -129,11 +130,7 @@ def paired_methods(methods: list[tuple[str, str]],
     per_task, metas, used = {}, {}, []
     for task in [t for t in found[0][0] if all(t in rows for rows, _ in found)]:
         task_metas = [info["tasks"][task] for _, info in found]
-        for key in ("task", "perturb", "seed", "episodes"):
-            values = {str(m.get(key)) for m in task_metas}
-            if len(values) > 1:
-                raise ValueError(f"{task}: the methods' files are not of the same episodes "
-                                 f"({key} {' / '.join(sorted(values))})")
+        _check_same_episodes(task, [Path(directory).name for directory, _ in methods], task_metas)
         per_task[task] = []
         for (rows, _), (directory, spec), meta in zip(found, methods, task_metas):
             row = next((r for r in rows[task] if r["strategy"] == spec), None)
