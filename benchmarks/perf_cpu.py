@@ -59,6 +59,13 @@ def latency_table(rows: list[dict]) -> list[str]:
     return lines
 
 
+def commit_summary(rows: list[dict]) -> dict:
+    """The default setting's fastest `commit` (ms) and the fastest of every setting, with its setting and loop."""
+    best = min(rows, key=lambda r: r["commit_ms"])
+    return {"default": min(r["commit_ms"] for r in rows if r["setting"] == "default"),
+            "best": best["commit_ms"], "best_setting": best["setting"], "best_unroll": best["unroll"]}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--startup", default="benchmarks/results/startup_cpu.json")
@@ -76,15 +83,12 @@ def main() -> None:
     latency = latency_rows(Path(args.latency))
     help_only = json.loads(Path(args.help_times).read_text())
     after = next(r for r in startup["rows"] if r["source"] == "after")
-    best = min(latency, key=lambda r: r["commit_ms"])
     summary = {
         "help_s": {"with_evals": after["help_s"]["median_s"],
                    "alone": next(r for r in help_only["rows"] if r["source"] == "after")["help_s"]["median_s"]},
         "first_result_s": {"cold": after["eval_cold"]["first_result_s"],
                            "warm": after["eval_warm"]["first_result_s"]},
-        "commit_ms": {"default": min(r["commit_ms"] for r in latency if r["setting"] == "default"),
-                      "best": best["commit_ms"], "best_setting": best["setting"],
-                      "best_unroll": best["unroll"]},
+        "commit_ms": commit_summary(latency),
     }
     idle = json.loads(Path(args.idle).read_text()) if Path(args.idle).exists() else None
     idle_latency = latency_rows(Path(args.idle_latency)) if Path(args.idle_latency).is_dir() else []
@@ -98,10 +102,7 @@ def main() -> None:
                         f"{idle['meta'].get('runs', 'one run')}; load in the last column)", "",
                         *startup_table(idle), ""]
     if idle_latency:
-        summary.setdefault("idle", {})["commit_ms"] = {
-            "default": min(r["commit_ms"] for r in idle_latency if r["setting"] == "default"),
-            "best": min(r["commit_ms"] for r in idle_latency),
-            "best_setting": min(idle_latency, key=lambda r: r["commit_ms"])["setting"]}
+        summary.setdefault("idle", {})["commit_ms"] = commit_summary(idle_latency)
         idle_section += ["## `commit` latency on an idle machine (`cpu_latency.sh pick_place 100 "
                          f"{args.idle_latency}`, nothing else running)", "", *latency_table(idle_latency), ""]
     meta = startup["meta"]
