@@ -19,10 +19,12 @@ Policies go to `<bundle-root>/<task>_<kind>/` with training.json, which records 
 copies and whether the collected data is the reference's byte for byte (`reference.same_data`: the
 content hash; MJX collection on another backend may differ in the last bits). `--steps`,
 `--episodes` and `--batch-size` override the reference (for smoke runs; the record says so).
-Datasets and training checkpoints stay under `--work` (rerunning resumes there).
+Datasets and training checkpoints stay under `--work` (rerunning resumes there, bit-identical to a
+run that never stopped); `--checkpoint-every` saves more often, for long runs that may be stopped.
 """
 
 import argparse
+import dataclasses
 import pathlib
 import sys
 
@@ -44,6 +46,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, help="override the reference's steps (smoke runs)")
     parser.add_argument("--episodes", type=int, help="override the reference's episodes (smoke runs)")
     parser.add_argument("--batch-size", type=int, help="override the reference's batch (smoke runs)")
+    parser.add_argument("--checkpoint-every", type=int,
+                        help="save training state every N steps, a multiple of the run's steps per call "
+                        "(what is kept, not what is computed: for long CPU runs that may be stopped)")
     parser.add_argument("--work", default="runs/baselines", help="datasets and checkpoints")
     parser.add_argument("--bundle-root", default=str(bundle.bundled_root()),
                         help="where the policies go (default: the package's checkpoints/)")
@@ -64,6 +69,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"the reference {reference!r} was trained on {ref['tasks']}, not on [{args.task!r}]")
     config = ref["config"]
     config, overrides = recipe.shortened(config, args.steps, args.batch_size)
+    if args.checkpoint_every is not None:
+        if args.checkpoint_every < 1 or args.checkpoint_every % config.steps_per_call:
+            parser.error(f"--checkpoint-every must be a positive multiple of the run's {config.steps_per_call} "
+                         f"steps per call, got {args.checkpoint_every}")
+        config = dataclasses.replace(config, checkpoint_every=args.checkpoint_every)
     episodes = args.episodes or ref["num_episodes"]
     work, root = pathlib.Path(args.work) / args.task, pathlib.Path(args.bundle_root)
     data_dir = work / "data" / args.task

@@ -65,6 +65,15 @@ def test_script_trains_each_kind_with_the_reference_recipe(tmp_path, monkeypatch
     (_, ada), = calls
     assert ada["config"].steps == 20 and ada["config"].steps_per_call == 20
     assert ada["record"]["reference"]["overrides"] == {"steps": 20, "episodes": 4}
+    calls.clear()
+    assert script.main(argv[:3] + ["moh", "--checkpoint-every", "200"] + argv[4:]) == 0
+    (_, moh), = calls  # kept more often, computed the same: the recorded recipe is the reference's
+    assert moh["config"].checkpoint_every == 200 and moh["record"]["reference"]["overrides"] == {}
+    assert moh["config"].result_dict() == recipe.baseline_recipe(
+        recipe.reference_recipe(models.info("push")["training"])["config"], "moh")[0].result_dict()
+    for bad in ("150", "0"):  # not a multiple of the 100 steps per call
+        with pytest.raises(SystemExit):
+            script.main(argv[:3] + ["moh", "--checkpoint-every", bad] + argv[4:])
     with pytest.raises(SystemExit):
         script.main(["--task", "push", "--kinds", "bid"])
     with pytest.raises(SystemExit):
