@@ -70,10 +70,10 @@ def main(argv: list[str] | None = None) -> int:
     config = ref["config"]
     config, overrides = recipe.shortened(config, args.steps, args.batch_size)
     if args.checkpoint_every is not None:
-        if args.checkpoint_every < 1 or args.checkpoint_every % config.steps_per_call:
-            parser.error(f"--checkpoint-every must be a positive multiple of the run's {config.steps_per_call} "
-                         f"steps per call, got {args.checkpoint_every}")
-        config = dataclasses.replace(config, checkpoint_every=args.checkpoint_every)
+        try:
+            config = dataclasses.replace(config, checkpoint_every=args.checkpoint_every).validate()
+        except ValueError as error:
+            parser.error(f"--checkpoint-every: {error}")
     episodes = args.episodes or ref["num_episodes"]
     work, root = pathlib.Path(args.work) / args.task, pathlib.Path(args.bundle_root)
     data_dir = work / "data" / args.task
