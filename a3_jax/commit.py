@@ -173,12 +173,14 @@ def commit(params: Any, obs: Any, key: Array, *, policy: FlowPolicy, config: A3C
 
     if frozen is None:
         chunks = sample_chunks(_checked_velocity(policy, params, ctx, "policy"), sample_key,
-                               config.num_samples, h, a, config.num_steps, config.unroll)
+                               config.num_samples, h, a, config.num_steps, config.unroll,
+                               config.devices)
     else:
         known, held = context(frozen, h, norm)
         chunks = sample_with_prefix(_checked_velocity(policy, params, ctx, "policy"), sample_key,
                                     config.num_samples, known, held, config.num_steps,
-                                    config.inpainting, config.max_guidance, config.unroll)
+                                    config.inpainting, config.max_guidance, config.unroll,
+                                    devices=config.devices)
     states = unit_free_states(chunks, norm, config)
     continuous = a - config.gripper_dims
     if config.consensus == "mode":
@@ -201,6 +203,7 @@ def commit(params: Any, obs: Any, key: Array, *, policy: FlowPolicy, config: A3C
         continuous_dims=continuous, mode=config.verification,
         shared_noise=config.shared_verify_noise, unroll=config.unroll,
         inpainting=config.inpainting, max_guidance=config.max_guidance, checks=config.checks,
+        devices=config.devices,
         **({} if frozen is None else {"prefix": jnp.sum(held, dtype=jnp.int32)}))
     if frozen is not None:  # the frozen actions execute whatever the checks say
         checked = checked._replace(v_inv=checked.v_inv | held, v_seq=checked.v_seq | held)
@@ -217,7 +220,8 @@ def commit(params: Any, obs: Any, key: Array, *, policy: FlowPolicy, config: A3C
             checked, jax.random.fold_in(verify_key, 1), rounds=config.suffix_rounds,
             num_steps=config.verify_steps, delta=jnp.full((a,), config.delta_scale),
             continuous_dims=continuous, shared_noise=config.shared_verify_noise,
-            unroll=config.unroll, inpainting=config.inpainting, max_guidance=config.max_guidance)
+            unroll=config.unroll, inpainting=config.inpainting, max_guidance=config.max_guidance,
+            devices=config.devices)
         planned, extended = grown.draft, grown.extended
         v_inv = v_seq = jnp.arange(h) < grown.length
     horizon = select.committed_horizon(v_inv, v_seq, config.min_horizon, max_horizon)

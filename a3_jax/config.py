@@ -13,7 +13,7 @@ from a3_jax import cluster, integrate, verify
 CONSENSUS = ("mode", "mahalanobis")
 MODE_SCALES = ("auto", "policy", "decision", "fixed")
 _INTS = ("num_samples", "num_steps", "verify_steps", "window", "gripper_dims", "min_horizon",
-         "suffix_rounds", "verifier_bits")
+         "suffix_rounds", "verifier_bits", "devices")
 _REALS = ("temperature", "cluster_threshold", "distance_scale", "delta_scale", "max_guidance")
 _STRS = ("cluster_method", "mode_scale", "medoid", "rotation", "consensus", "verification",
          "inpainting", "checks")
@@ -96,6 +96,11 @@ class A3Config:
         every linear layer's weights and inputs rounded to that many bits (`policy.quantized(bits)`,
         `a3_jax.quantize`; simulated, its own `encode`), the paper's W4A4 verifier at 4. The
         candidates are always the full-precision policy's.
+      devices: local devices that share the K samples and the verification queries of one
+        decision (`a3_jax.spread`; the same decision to float rounding). 1 (default) everywhere but
+        a multi-core CPU deciding for one robot: there 2 nearly halves the two stages' time
+        (`jax.config.update("jax_num_cpu_devices", 2)` first). Not for a vmapped or sharded
+        evaluation, whose batch of environments already fills the device.
     """
 
     num_samples: int = 8
@@ -125,6 +130,7 @@ class A3Config:
     max_guidance: float = 5.0
     unroll: bool = False
     verifier_bits: int = 0
+    devices: int = 1
 
     def __post_init__(self):
         problem = _type_problem(self)
@@ -167,6 +173,7 @@ class A3Config:
             (self.suffix_rounds >= 0, f"suffix_rounds must be ≥ 0, got {self.suffix_rounds}"),
             (self.verifier_bits == 0 or 2 <= self.verifier_bits <= 16,
              f"verifier_bits must be 0 (off) or in 2…16, got {self.verifier_bits}"),
+            (self.devices >= 1, f"devices must be ≥ 1, got {self.devices}"),
             (self.suffix_rounds == 0 or (self.verification == "paper" and self.checks == "both"
                                          and not self.bonus_action),
              "suffix_rounds needs verification='paper', checks='both' and no bonus_action (the "

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 
 from a3_jax import flow
 from a3_jax.policy import Normalization
+from a3_jax.spread import batch_map
 
 Array = jax.Array
 
@@ -102,7 +103,7 @@ def hold(chunk: Array, frozen: Frozen) -> Array:
 def sample_with_prefix(velocity_fn: flow.VelocityFn, key: Array, num_samples: int, known: Array,
                        held: Array, num_steps: int, inpainting: str = "hard",
                        max_guidance: float = 5.0, unroll: bool = False,
-                       guide: Array | None = None) -> Array:
+                       guide: Array | None = None, devices: int = 1) -> Array:
     """K chunks inpainted on a held prefix; the held positions equal `known` exactly.
 
     The noise is drawn as `sample.sample_chunks` draws it, so with nothing held the hard variant
@@ -120,6 +121,7 @@ def sample_with_prefix(velocity_fn: flow.VelocityFn, key: Array, num_samples: in
       inpainting: `"hard"` or `"guided"`; max_guidance: β of `"guided"`.
       unroll: unroll the Euler loop (see `flow.sample`).
       guide: `(H,)` the guidance weights of `"guided"` on `known` (see `guidance`); ignored by `"hard"`.
+      devices: local devices the K samples are split over (`a3_jax.spread`).
 
     Returns:
       `(K, H, A)` normalised chunks.
@@ -136,4 +138,4 @@ def sample_with_prefix(velocity_fn: flow.VelocityFn, key: Array, num_samples: in
         out = flow.guided_inpaint(velocity_fn, eps, known, w, num_steps, max_guidance, unroll)
         return jnp.where(held[:, None], known, out)
 
-    return jax.vmap(one)(noise)
+    return batch_map(one, noise, devices=devices)

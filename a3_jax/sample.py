@@ -7,12 +7,13 @@ key: the (1, H, A) noise is the (H, A) noise)."""
 import jax
 
 from a3_jax import flow
+from a3_jax.spread import batch_map
 
 Array = jax.Array
 
 
 def sample_chunks(velocity_fn: flow.VelocityFn, key: Array, num_samples: int, horizon: int,
-                  action_dim: int, num_steps: int, unroll: bool = False) -> Array:
+                  action_dim: int, num_steps: int, unroll: bool = False, devices: int = 1) -> Array:
     """Draws K chunks `A^(k)` from ε^(k) ~ N(0, I), vmapped over K with one shared context.
 
     Args:
@@ -22,9 +23,11 @@ def sample_chunks(velocity_fn: flow.VelocityFn, key: Array, num_samples: int, ho
       horizon, action_dim: H and A (static).
       num_steps: Euler steps N (static).
       unroll: unroll the Euler loop (see `flow.sample`).
+      devices: local devices the K samples are split over (`a3_jax.spread`).
 
     Returns:
       `(K, H, A)` chunks, normalised action units.
     """
     noise = jax.random.normal(key, (num_samples, horizon, action_dim))
-    return jax.vmap(lambda eps: flow.sample(velocity_fn, eps, num_steps, unroll))(noise)
+    return batch_map(lambda eps: flow.sample(velocity_fn, eps, num_steps, unroll), noise,
+                     devices=devices)

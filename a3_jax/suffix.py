@@ -45,7 +45,7 @@ class Extension(NamedTuple):
 def extend(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, checked: verify.Verification,
            key: Array, *, rounds: int, num_steps: int, delta: Array, continuous_dims: int,
            shared_noise: bool = False, unroll: bool = False, inpainting: str = "hard",
-           max_guidance: float = 5.0) -> Extension:
+           max_guidance: float = 5.0, devices: int = 1) -> Extension:
     """Up to `rounds` rounds of suffix re-planning and re-verification (the module's rule).
 
     Args:
@@ -55,7 +55,7 @@ def extend(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, checked
       checked: stage 4's `Verification` of `draft` (paper mode, both lists, with `chunks_seq`).
       key: PRNG key of the rounds' queries.
       rounds: R ≥ 1 (static).
-      num_steps, delta, continuous_dims, shared_noise, unroll, inpainting, max_guidance: as for
+      num_steps, delta, continuous_dims, shared_noise, unroll, inpainting, max_guidance, devices: as for
         `verify.verify_draft`.
 
     Returns:
@@ -74,7 +74,7 @@ def extend(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, checked
         again = verify.verify_draft(velocity_fn, proposal, consensus, round_key, num_steps=num_steps,
                                     delta=delta, continuous_dims=continuous_dims,
                                     shared_noise=shared_noise, unroll=unroll, inpainting=inpainting,
-                                    max_guidance=max_guidance, prefix=length)
+                                    max_guidance=max_guidance, prefix=length, devices=devices)
         passed = (again.v_inv & again.v_seq) | (pos < length)
         grown = select.leading_run(passed)
         grow = open_ & (grown > length)

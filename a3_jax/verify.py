@@ -29,6 +29,7 @@ import jax
 import jax.numpy as jnp
 
 from a3_jax import flow
+from a3_jax.spread import batch_map
 
 Array = jax.Array
 
@@ -91,7 +92,7 @@ def consensus_rank(consensus: Array) -> Array:
 
 def reverify(velocity_fn: flow.VelocityFn, draft: Array, masks: Array, noise: Array,
              num_steps: int, unroll: bool = False, inpainting: str = "hard",
-             max_guidance: float = 5.0) -> Array:
+             max_guidance: float = 5.0, devices: int = 1) -> Array:
     """Re-decodes the draft under Q contexts in one vmapped inpainting loop.
 
     Args:
@@ -103,6 +104,7 @@ def reverify(velocity_fn: flow.VelocityFn, draft: Array, masks: Array, noise: Ar
       unroll: unroll the Euler loop (see `flow.sample`).
       inpainting: `"hard"` (replacement, `flow.inpaint`) or `"guided"` (`flow.guided_inpaint`).
       max_guidance: β, the guidance clip of `"guided"`.
+      devices: local devices the Q queries are split over (`a3_jax.spread`).
 
     Returns:
       `(Q, H, A)` re-decoded chunks; held positions equal the draft.
@@ -119,7 +121,7 @@ def reverify(velocity_fn: flow.VelocityFn, draft: Array, masks: Array, noise: Ar
                                   max_guidance, unroll)
         return jnp.where(mask[:, None], draft, out)
 
-    return jax.vmap(one)(masks, noise)
+    return batch_map(one, masks, noise, devices=devices)
 
 
 def accepted(redecoded: Array, draft: Array, positions: Array, delta: Array,
@@ -150,7 +152,8 @@ def first_failure(passed: Array, rank: Array) -> Array:
 def verify_draft(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, key: Array, *,
                  num_steps: int, delta: Array, continuous_dims: int, mode: str = "paper",
                  shared_noise: bool = False, unroll: bool = False, inpainting: str = "hard",
-                 max_guidance: float = 5.0, checks: str = "both", prefix: Array | int = 0) -> Verification:
+                 max_guidance: float = 5.0, checks: str = "both", prefix: Array | int = 0,
+                 devices: int = 1) -> Verification:
     """The whole of stage 4.
 
     Args:
@@ -174,6 +177,7 @@ def verify_draft(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, k
       prefix: () int, the first `prefix` positions are held at the draft in every invariance
         context too (an accepted prefix, `a3_jax.suffix`; sequential contexts hold it already for
         the positions after it). 0: the paper's contexts.
+      devices: local devices the queries are split over (`a3_jax.spread`).
 
     Returns:
       `Verification`.
@@ -210,7 +214,7 @@ def verify_draft(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, k
     used = [name for name in ("inv", "seq") if runs[name]]
     masks = jnp.concatenate([blocks[name][0] for name in used], axis=0)
     out = reverify(velocity_fn, draft, masks, jnp.concatenate([blocks[name][1] for name in used]),
-                   num_steps, unroll, inpainting, max_guidance)
+                   num_steps, unroll, inpainting, max_guidance, devices)
     ok = accepted(out, draft, jnp.tile(positions, len(used)), delta, continuous_dims)
     head = jnp.ones((first,), bool)
     results = {name: (jnp.ones((h,), bool), draft) for name in ("inv", "seq")}

@@ -10,10 +10,15 @@ from the same weights). Results go to a JSON file with the device.
 
     python benchmarks/commit_latency.py --out benchmarks/results/commit_latency.json
     python benchmarks/commit_latency.py --policy pick_place --samples 8 --repeats 100 --unroll 0,1
+    python benchmarks/commit_latency.py --policy pick_place --samples 8 --repeats 100 --devices 1,2
+
+`--devices 1,2` times each decision unsplit and split over two host devices (`A3Config.devices`,
+`a3_jax.spread`), the CPU's way to put a second core on one decision.
 """
 
 import argparse
 import dataclasses
+import itertools
 import json
 import time
 from pathlib import Path
@@ -66,9 +71,10 @@ def matmul_gflops(m: int, k: int, n: int, repeats: int) -> float:
 
 
 def measure(policy, params, config, k: int, num_steps: int, verify_steps: int, repeats: int,
-            unroll: bool) -> dict:
+            unroll: bool, devices: int = 1) -> dict:
     horizon, action_dim, obs_dim = config.horizon, config.action_dim, config.obs_dim
-    a3 = A3Config(num_samples=k, num_steps=num_steps, verify_steps=verify_steps, unroll=unroll)
+    a3 = A3Config(num_samples=k, num_steps=num_steps, verify_steps=verify_steps, unroll=unroll,
+                  devices=devices)
     keys = jax.random.split(jax.random.key(1), repeats + 2)
     obs = [models.make_obs(jax.random.normal(kk, (obs_dim,))) for kk in keys]
 
@@ -77,7 +83,7 @@ def measure(policy, params, config, k: int, num_steps: int, verify_steps: int, r
     def samples(o, kk, count):
         ctx = policy.encode(params, o)
         return sample_chunks(lambda x, t: policy.velocity(params, ctx, x, t), kk, count, horizon,
-                             action_dim, num_steps, unroll)
+                             action_dim, num_steps, unroll, devices if count > 1 else 1)
 
     # The fixed-horizon baseline's call (`strategies.Fixed.plan`): stage 1 with K = 1, denormalised.
     plain = jax.jit(lambda o, kk: normalization(policy, params).denormalize(samples(o, kk, 1)[0]))
@@ -97,7 +103,7 @@ def measure(policy, params, config, k: int, num_steps: int, verify_steps: int, r
     rates = {"1024": matmul_gflops(1024, 1024, 1024, repeats),
              "verify_mlp": matmul_gflops(2 * horizon * horizon, config.width, config.mlp_ratio * config.width, repeats)}
     return {
-        "dtype": config.dtype, "unroll": unroll, "horizon": horizon, "num_samples": k, "num_steps": num_steps,
+        "dtype": config.dtype, "unroll": unroll, "devices": devices, "horizon": horizon, "num_samples": k, "num_steps": num_steps,
         "verify_steps": verify_steps, "repeats": repeats, "parameters": models.num_parameters(params),
         "plain_ms": 1e3 * t_plain, "k_samples_ms": 1e3 * t_k, "commit_ms": 1e3 * t_commit,
         "cluster_ms": 1e3 * t_cluster,
@@ -123,7 +129,13 @@ def main() -> None:
     parser.add_argument("--verify-steps", type=int, default=5)
     parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--unroll", default="0,1", help="loop variants to time: 0 = lax.scan loop, 1 = unrolled")
+    parser.add_argument("--devices", default="1",
+                        help="A3Config.devices values to time (a3_jax.spread); on a CPU the process gets "
+                             "as many host devices as the largest")
     args = parser.parse_args()
+    device_counts = [int(d) for d in args.devices.split(",")]
+    if max(device_counts) > 1:  # host devices for a3_jax.spread (before JAX starts; the CPU's only)
+        jax.config.update("jax_num_cpu_devices", max(device_counts))
     device = jax.devices()[0]
     preset = args.preset or ("small" if device.platform == "cpu" else "large")
     if args.policy:
@@ -131,15 +143,15 @@ def main() -> None:
     else:
         loaded = [random_weights(preset, h) for h in map(int, args.horizons.split(","))]
     rows = []
-    for unroll in (bool(int(u)) for u in args.unroll.split(",")):
+    for unroll, devices in itertools.product((bool(int(u)) for u in args.unroll.split(",")), device_counts):
         for policy, params, config in loaded:
             h = config.horizon
             for k in map(int, args.samples.split(",")):
                 row = measure(policy, params, config, k, args.num_steps, args.verify_steps, args.repeats,
-                              unroll)
+                              unroll, devices)
                 row["model"] = args.policy or preset
                 rows.append(row)
-                print(f"unroll={int(unroll)} H={h:>2} K={k:>2}: plain {row['plain_ms']:7.2f} ms  "
+                print(f"unroll={int(unroll)} devices={devices} H={h:>2} K={k:>2}: plain {row['plain_ms']:7.2f} ms  "
                       f"K-sample {row['k_samples_ms']:7.2f}  cluster {row['cluster_ms']:6.2f}  "
                       f"commit {row['commit_ms']:7.2f}  ratio {row['ratio']:.2f}  ({row['decision_gflop']:.2f} "
                       f"GFLOP: floor {row['compute_floor_ms']:.1f} ms)", flush=True)

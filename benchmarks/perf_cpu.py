@@ -50,10 +50,11 @@ def latency_rows(directory: Path) -> list[dict]:
 
 
 def latency_table(rows: list[dict]) -> list[str]:
-    lines = ["| setting | loops | dtype | H | K | plain sample (ms) | K samples (ms) | clustering (ms) | commit (ms) |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["| setting | loops | dtype | devices | H | K | plain sample (ms) | K samples (ms) | clustering (ms) | commit (ms) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
-        lines.append(f"| {r['setting']} | {'unrolled' if r['unroll'] else 'lax.scan'} | {r['dtype']} | {r['horizon']} "
+        lines.append(f"| {r['setting']} | {'unrolled' if r['unroll'] else 'lax.scan'} | {r['dtype']} | {r.get('devices', 1)} "
+                     f"| {r['horizon']} "
                      f"| {r['num_samples']} | {r['plain_ms']:.2f} | {r['k_samples_ms']:.2f} | {r['cluster_ms']:.2f} "
                      f"| {r['commit_ms']:.2f} |")
     return lines

@@ -24,6 +24,7 @@ import shutil
 from typing import Any
 
 import jax
+import numpy as np
 
 from a3_jax import integrity
 from a3_jax.models.config import ModelConfig
@@ -102,6 +103,8 @@ def load_policy(directory: PathLike) -> tuple[FlaxPolicy, PolicyParams]:
     expected = jax.eval_shape(lambda: _to_tree(init_params(config, jax.random.key(0))))
     tree = restore_tree(directory / ARRAYS, abstract_tree(expected))
     verify_checksums(tree, meta.get("checksums", {}), directory)
+    # Uncommitted (free to move): a jitted call may place them, e.g. on an `a3_jax.spread` mesh.
+    tree = jax.tree.map(lambda x: jax.device_put(np.asarray(x)), tree)
     try:
         policy = dataclasses.replace(make_policy(config), mode_scale=meta.get("mode_scale"),
                                      default_horizon=meta.get("default_horizon"))
