@@ -174,14 +174,27 @@ def _benchmarks_dir():
     return pathlib.Path(__file__).resolve().parents[1] / "benchmarks"
 
 
+def _docstring(path) -> str:
+    """The module docstring of a Python file, from its first token: the literal alone is evaluated,
+    not the whole file parsed (CPython 3.11's `ast.parse` of a long file was seen to raise "AST
+    constructor recursion depth mismatch" late in a long test run)."""
+    import ast  # noqa: PLC0415
+    import tokenize  # noqa: PLC0415
+
+    skip = {tokenize.COMMENT, tokenize.NL, tokenize.NEWLINE, tokenize.ENCODING}
+    with open(path, "rb") as file:
+        for token in tokenize.tokenize(file.readline):
+            if token.type not in skip:
+                return ast.literal_eval(token.string) if token.type == tokenize.STRING else ""
+    return ""
+
+
 def benchmarks() -> dict[str, str]:
     """The benchmark scripts by name, each with the first line of its docstring."""
-    import ast  # noqa: PLC0415
-
     found = {}
     for path in sorted(_benchmarks_dir().glob("*.py")):
-        doc = ast.get_docstring(ast.parse(path.read_text())) or ""
-        found[path.stem] = doc.strip().splitlines()[0] if doc.strip() else ""
+        doc = _docstring(path).strip()
+        found[path.stem] = doc.splitlines()[0] if doc else ""
     return found
 
 
