@@ -30,6 +30,9 @@
 #   delay       success against inference delay (benchmarks/delay.py): fixed:L, rtc:L and A³ at d = 0, 1,
 #               2, 4 on the contact tasks and their dynamic variants, 1000 episodes, one process per
 #               (task, d) at once; untimed; files already in the work folder are kept.
+#   moh         push_moh trained here from the carried push demonstrations (runs/baselines/push/data),
+#               then moh, A³ and fixed:5 on it at 1000 episodes (carry .whl and that folder; MOH_STEPS=N
+#               overrides the recipe's steps, for a smoke run).
 #   train       the bundled policies, one process per policy at once (each nominal task and `multi`):
 #               EPISODES expert episodes (default 2000) a task, STEPS optimiser steps (default 30000; multi twice that) at
 #               batch BATCH (default 512); the exported policies go to WORK/checkpoints/<name>/ with training.json.
@@ -39,8 +42,8 @@
 # returns few files and refuses names with '+', which results files have); unpack it here and
 # rebuild the tables with main_table.py --table-only / ablation.py --tasks "" --out DIR.
 source benchmarks/gpu_env.sh
-PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|perf|torch|delay OUT [SECONDS]}
-OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|perf|torch|delay OUT [SECONDS]}
+PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|perf|torch|delay|moh OUT [SECONDS]}
+OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|perf|torch|delay|moh OUT [SECONDS]}
 END=$((SECONDS + ${3:-560}))
 WORK=/tmp/a3_gpu_results
 SIZES="1 8 64 512 4096 16384 32768"
@@ -261,7 +264,25 @@ delay)
   wait_packing
   python3 benchmarks/delay.py --tasks "" --out "$WORK/delay" > /dev/null
   ls "$WORK/delay" | wc -l ;;
-*) echo "unknown phase $PHASE (train, paper, tables, throughput, scale, ablation, sweep, determinism, determinism_cost, baselines, perturbed, perf, torch, delay)"; exit 2 ;;
+moh)
+  # push_moh on the GPU (train_baselines.py, push's recipe, from the push demonstrations carried in
+  # runs/baselines/push/data), then moh, A³ and fixed:5 on it, 1000 episodes each (seed 0: the
+  # baselines table's push episodes). The policy comes back as policy_push_moh.tgz.
+  mkdir -p "$WORK/moh_work/push" "$WORK/moh_policy"
+  [ -d runs/baselines/push/data ] && [ ! -d "$WORK/moh_work/push/data" ] && cp -r runs/baselines/push/data "$WORK/moh_work/push/"
+  export XLA_PYTHON_CLIENT_PREALLOCATE=false
+  timeout "$(left $((END - 240)))" python3 benchmarks/train_baselines.py --task push --kinds moh --work "$WORK/moh_work" ${MOH_STEPS:+--steps $MOH_STEPS} \
+    --bundle-root "$WORK/checkpoints" --no-progress > "$WORK/logs/train_moh.log" 2>&1
+  pack
+  export XLA_PYTHON_CLIENT_MEM_FRACTION=0.25
+  for spec in moh a3 fixed:5; do
+    [ -f "$WORK/checkpoints/push_moh/training.json" ] || break
+    timeout "$(left $((END - 15)))" python3 -m a3_jax.cli eval --task push --policy "$WORK/checkpoints/push_moh" \
+      --strategy "$spec" --episodes "$EVAL_EPISODES" --no-timing --out "$WORK/moh_policy" > "$WORK/logs/moh_eval_${spec//:/-}.log" 2>&1 &
+  done
+  wait_packing
+  tail -n 3 "$WORK"/logs/train_moh.log; ls "$WORK/moh_policy" ;;
+*) echo "unknown phase $PHASE (train, paper, tables, throughput, scale, ablation, sweep, determinism, determinism_cost, baselines, perturbed, perf, torch, delay, moh)"; exit 2 ;;
 esac
 pack
 echo "$PHASE done with $(left) s left"
