@@ -268,10 +268,10 @@ moh)
   # push_moh on the GPU (train_baselines.py, push's recipe, from the push demonstrations carried in
   # runs/baselines/push/data), then moh, A³ and fixed:5 on it, 1000 episodes each (seed 0: the
   # baselines table's push episodes). The policy comes back as policy_push_moh.tgz.
-  mkdir -p "$WORK/moh_work/push" "$WORK/moh_policy"
-  [ -d runs/baselines/push/data ] && [ ! -d "$WORK/moh_work/push/data" ] && cp -r runs/baselines/push/data "$WORK/moh_work/push/"
+  mkdir -p /tmp/a3_moh_work/push "$WORK/moh_policy"
+  [ -d runs/baselines/push/data ] && [ ! -d /tmp/a3_moh_work/push/data ] && cp -r runs/baselines/push/data /tmp/a3_moh_work/push/
   export XLA_PYTHON_CLIENT_PREALLOCATE=false
-  timeout "$(left $((END - 240)))" python3 benchmarks/train_baselines.py --task push --kinds moh --work "$WORK/moh_work" ${MOH_STEPS:+--steps $MOH_STEPS} \
+  timeout "$(left $((END - 240)))" python3 benchmarks/train_baselines.py --task push --kinds moh --work /tmp/a3_moh_work ${MOH_STEPS:+--steps $MOH_STEPS} \
     --bundle-root "$WORK/checkpoints" --no-progress > "$WORK/logs/train_moh.log" 2>&1
   pack
   export XLA_PYTHON_CLIENT_MEM_FRACTION=0.25
