@@ -11,7 +11,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from a3_jax import cluster, integrate, select, suffix, verify
+from a3_jax import cluster, integrate, select, spread, suffix, verify
 from a3_jax.commitment import CommitInfo, Commitment
 from a3_jax.config import A3Config
 from a3_jax.frozen import Frozen, context, hold, sample_with_prefix
@@ -166,6 +166,17 @@ def commit(params: Any, obs: Any, key: Array, *, policy: FlowPolicy, config: A3C
       `Commitment` with `actions (H, A)`, `horizon ()`, `mask (H,)` and `CommitInfo`.
     """
     max_horizon = _check_call(policy, config, verifier, obs, key)
+    decide = functools.partial(_decide, policy=policy, config=config, verifier=verifier,
+                               max_horizon=max_horizon)
+    if config.devices > 1:  # every device decides, each computing its share of the batches
+        decide = spread.over_devices(decide, config.devices)
+    return decide(params, obs, key, verifier_params, frozen)
+
+
+def _decide(params: Any, obs: Any, key: Array, verifier_params: Any, frozen: Frozen | None, *,
+            policy: FlowPolicy, config: A3Config, verifier: FlowPolicy | None,
+            max_horizon: int) -> Commitment:
+    """`commit`'s five stages, its arguments checked."""
     h, a = policy.horizon, policy.action_dim
     norm = normalization(policy, params)
     ctx = policy.encode(params, obs)

@@ -121,7 +121,7 @@ def sample_with_prefix(velocity_fn: flow.VelocityFn, key: Array, num_samples: in
       inpainting: `"hard"` or `"guided"`; max_guidance: β of `"guided"`.
       unroll: unroll the Euler loop (see `flow.sample`).
       guide: `(H,)` the guidance weights of `"guided"` on `known` (see `guidance`); ignored by `"hard"`.
-      devices: local devices the K samples are split over (`a3_jax.spread`).
+      devices: devices sharing the K samples (inside `spread.over_devices`; 1: plain vmap).
 
     Returns:
       `(K, H, A)` normalised chunks.

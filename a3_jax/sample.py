@@ -23,7 +23,7 @@ def sample_chunks(velocity_fn: flow.VelocityFn, key: Array, num_samples: int, ho
       horizon, action_dim: H and A (static).
       num_steps: Euler steps N (static).
       unroll: unroll the Euler loop (see `flow.sample`).
-      devices: local devices the K samples are split over (`a3_jax.spread`).
+      devices: devices sharing the K samples (inside `spread.over_devices`; 1: plain vmap).
 
     Returns:
       `(K, H, A)` chunks, normalised action units.

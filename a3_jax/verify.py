@@ -104,7 +104,7 @@ def reverify(velocity_fn: flow.VelocityFn, draft: Array, masks: Array, noise: Ar
       unroll: unroll the Euler loop (see `flow.sample`).
       inpainting: `"hard"` (replacement, `flow.inpaint`) or `"guided"` (`flow.guided_inpaint`).
       max_guidance: β, the guidance clip of `"guided"`.
-      devices: local devices the Q queries are split over (`a3_jax.spread`).
+      devices: devices sharing the Q queries (inside `spread.over_devices`; 1: plain vmap).
 
     Returns:
       `(Q, H, A)` re-decoded chunks; held positions equal the draft.
@@ -177,7 +177,7 @@ def verify_draft(velocity_fn: flow.VelocityFn, draft: Array, consensus: Array, k
       prefix: () int, the first `prefix` positions are held at the draft in every invariance
         context too (an accepted prefix, `a3_jax.suffix`; sequential contexts hold it already for
         the positions after it). 0: the paper's contexts.
-      devices: local devices the queries are split over (`a3_jax.spread`).
+      devices: devices sharing the queries (inside `spread.over_devices`; 1: plain vmap).
 
     Returns:
       `Verification`.

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a3_jax import A3Config, cluster, commit, models, normalization
+from a3_jax import A3Config, cluster, commit, models, normalization, spread
 from a3_jax.models import cost
 from a3_jax.sample import sample_chunks
 from a3_jax.provenance import provenance
@@ -81,9 +81,14 @@ def measure(policy, params, config, k: int, num_steps: int, verify_steps: int, r
     decide = jax.jit(lambda o, kk: commit(params, o, kk, policy=policy, config=a3))
 
     def samples(o, kk, count):
-        ctx = policy.encode(params, o)
-        return sample_chunks(lambda x, t: policy.velocity(params, ctx, x, t), kk, count, horizon,
-                             action_dim, num_steps, unroll, devices if count > 1 else 1)
+        split = devices if count > 1 else 1
+
+        def draw(o, kk):
+            ctx = policy.encode(params, o)
+            return sample_chunks(lambda x, t: policy.velocity(params, ctx, x, t), kk, count, horizon,
+                                 action_dim, num_steps, unroll, split)
+
+        return (draw if split == 1 else spread.over_devices(draw, split))(o, kk)
 
     # The fixed-horizon baseline's call (`strategies.Fixed.plan`): stage 1 with K = 1, denormalised.
     plain = jax.jit(lambda o, kk: normalization(policy, params).denormalize(samples(o, kk, 1)[0]))

@@ -22,9 +22,10 @@ SCRIPT = textwrap.dedent("""
 
     # batch_map is vmap: an odd batch (padded, then cut), a closure over a traced value, a tuple out.
     rows, scale = jnp.arange(15.0).reshape(5, 3), jnp.float32(2.0)
-    def both(s):
+    def both(s, rows):
         return spread.batch_map(lambda r: (r * s, jnp.sum(r)), rows, devices=2)
-    split, plain = jax.jit(both)(scale), jax.vmap(lambda r: (r * scale, jnp.sum(r)))(rows)
+    split = jax.jit(spread.over_devices(both, 2))(scale, rows)
+    plain = jax.vmap(lambda r: (r * scale, jnp.sum(r)))(rows)
     for a, b in zip(split, plain):
         np.testing.assert_array_equal(a, b)
 
