@@ -78,10 +78,20 @@ class PolicyParams(NamedTuple):
     normalization: Normalization
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
 class _ModuleAdapter:
-    """What the linen and nnx adapters share: the protocol's methods over `_apply(params, method,
-    *args)`, the optional settings' checks, and each optional capability (`OPTIONAL_METHODS`) only
-    when a method is named for it."""
+    """What the linen and nnx adapters share: the optional settings (keyword-only: the module's
+    method names, `mode_scale`, `default_horizon`) and their checks, the protocol's methods over
+    `_apply(params, method, *args)`, and each optional capability (`OPTIONAL_METHODS`) only when a
+    method is named for it."""
+
+    encode_method: str = "encode"
+    velocity_method: str = "velocity"
+    attention_method: str | None = None
+    horizons_method: str | None = None
+    discrete_method: str | None = None
+    mode_scale: float | None = None
+    default_horizon: int | None = None
 
     def __post_init__(self):
         if self.mode_scale is not None and not self.mode_scale > 0:
@@ -133,13 +143,6 @@ class FlaxPolicy(_ModuleAdapter):
     module: nn.Module
     horizon: int
     action_dim: int
-    encode_method: str = "encode"
-    velocity_method: str = "velocity"
-    attention_method: str | None = None
-    horizons_method: str | None = None
-    discrete_method: str | None = None
-    mode_scale: float | None = None
-    default_horizon: int | None = None
 
     def _apply(self, params: PolicyParams, method: str, *args) -> Any:
         return self.module.apply(params.variables, *args, method=method)
@@ -170,13 +173,6 @@ class NnxPolicy(_ModuleAdapter):
     graphdef: Any  # flax.nnx.GraphDef
     horizon: int
     action_dim: int
-    encode_method: str = "encode"
-    velocity_method: str = "velocity"
-    attention_method: str | None = None
-    horizons_method: str | None = None
-    discrete_method: str | None = None
-    mode_scale: float | None = None
-    default_horizon: int | None = None
 
     def _apply(self, params: PolicyParams, method: str, *args) -> Any:
         from flax import nnx  # noqa: PLC0415  (nnx only for those who use it: it costs ~1 s to import)
