@@ -160,11 +160,12 @@ baselines)
   # Every method on the main table's episodes (untimed, one process per task and method at once), beside
   # its fixed grid and A³ (same seed, same episodes: copied from benchmarks/results/main_table_gpu/);
   # first A³ at two wider thresholds and with the W4A4 verifier into the sweep (issue #13's open
-  # question), then the nominal tasks, then the dynamic ones.
+  # question; SWEEP_SPECS="" skips them), then the nominal tasks, then the dynamic ones (TASKS="$NOMINAL"
+  # … skips those: files already made are not made again).
   mkdir -p "$WORK/baselines"
   cp -n benchmarks/results/main_table_gpu/*__{fixed-grid,a3,a3-released}.json "$WORK/baselines/"  # the sweep ran a3-released
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.03
-  evaluate_wave "$NOMINAL" "a3:delta_scale=1.5 a3:delta_scale=2 a3:verifier_bits=4"
+  evaluate_wave "$NOMINAL" "${SWEEP_SPECS-a3:delta_scale=1.5 a3:delta_scale=2 a3:verifier_bits=4}"
   evaluate_wave push "bid:weak=push_weak" baselines
   evaluate_wave "$NOMINAL" "$BASELINE_SPECS" baselines
   while [ "$(jobs -r | wc -l)" -gt 8 ]; do sleep 10; pack; done
