@@ -157,7 +157,8 @@ def test_bad_names_and_policies_are_rejected():
                           ("adahorizon:replan_threshold=inf", "thresholds must be finite"),
                           ("adahorizon:k=1", "FIELD one of threshold, replan_threshold"),
                           ("adahorizon:min_horizon=7", "min_horizon must be an int in 1…6"),
-                          ("adahorizon:max_horizon=9", "max_horizon must be an int in 1…6"),
+                          ("adahorizon:max_horizon=9", "max_horizon must be an int in 2…6"),
+                          ("adahorizon:max_horizon=1", "max_horizon must be an int in 2…6"),
                           ("adahorizon:gripper_dims=4", "gripper_dims must be an int in 0…3"),
                           ("adahorizon:num_steps=0", "needs num_steps ≥ 1")):
         with pytest.raises(ValueError, match=message):

@@ -37,7 +37,7 @@ import jax.numpy as jnp
 from a3_jax.commitment import Commitment
 from a3_jax.policy import FlowPolicy, normalization
 from a3_jax.sample import sample_chunks
-from a3_jax.strategies.base import Named, check_num_steps
+from a3_jax.strategies.base import Named, check_horizon_bounds, check_num_steps
 
 Array = jax.Array
 
@@ -105,7 +105,7 @@ class AdaHorizon(Named):
       threshold: d_j above which the prefix ends after the minimum, normalised units (≥ 0).
       replan_threshold: d_j above which it ends inside the minimum (≥ threshold).
       min_horizon: the steps the ordinary threshold does not cut, 1 … H (default 2).
-      max_horizon: the longest commitment, 1 … H; None (default) is H.
+      max_horizon: the longest commitment, min_horizon … H; None (default) is H.
       gripper_dims: trailing action dimensions left out of d_j (default 1).
       num_steps: Euler steps per chunk (default 10).
       label: the display name (`spec.parse` sets it); default the canonical `adahorizon[:…]`.
@@ -138,12 +138,7 @@ class AdaHorizon(Named):
             raise ValueError(f"adahorizon replan_threshold ({self.replan_threshold}) must be ≥ threshold "
                              f"({self.threshold}): it is the larger one, for the first steps")
         check_num_steps(self.num_steps)
-        if not (isinstance(self.min_horizon, int) and 1 <= self.min_horizon <= h):
-            raise ValueError(f"adahorizon min_horizon must be an int in 1…{h} (the policy's H), "
-                             f"got {self.min_horizon!r}")
-        if self.max_horizon is not None and not (isinstance(self.max_horizon, int) and 1 <= self.max_horizon <= h):
-            raise ValueError(f"adahorizon max_horizon must be an int in 1…{h} (the policy's H) or None, "
-                             f"got {self.max_horizon!r}")
+        check_horizon_bounds("adahorizon", self.min_horizon, self.max_horizon, h)
         if not (isinstance(self.gripper_dims, int) and 0 <= self.gripper_dims < a):
             raise ValueError(f"adahorizon gripper_dims must be an int in 0…{a - 1}, got {self.gripper_dims!r}")
 

@@ -38,7 +38,7 @@ import jax.numpy as jnp
 from a3_jax import flow
 from a3_jax.commitment import Commitment
 from a3_jax.policy import FlowPolicy, normalization
-from a3_jax.strategies.base import Named, check_num_steps
+from a3_jax.strategies.base import Named, check_horizon_bounds, check_num_steps
 
 Array = jax.Array
 
@@ -153,13 +153,7 @@ class AutoHorizon(Named):
         if not (isinstance(self.step, int) and 0 <= self.step < self.num_steps):
             raise ValueError(f"autohorizon step must be an int in 0…{self.num_steps - 1} (an Euler step "
                              f"of num_steps={self.num_steps}), got {self.step!r}")
-        if not (isinstance(self.min_horizon, int) and 1 <= self.min_horizon <= h):
-            raise ValueError(f"autohorizon min_horizon must be an int in 1…{h} (the policy's H), "
-                             f"got {self.min_horizon!r}")
-        if self.max_horizon is not None and not (isinstance(self.max_horizon, int)
-                                                 and self.min_horizon <= self.max_horizon <= h):
-            raise ValueError(f"autohorizon max_horizon must be an int in {self.min_horizon}…{h} "
-                             f"(min_horizon … the policy's H) or None, got {self.max_horizon!r}")
+        check_horizon_bounds("autohorizon", self.min_horizon, self.max_horizon, h)
 
     @property
     def params(self) -> dict[str, Any]:

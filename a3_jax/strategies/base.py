@@ -60,3 +60,13 @@ def check_num_steps(num_steps: Any) -> None:
     """Raises ValueError unless `num_steps` (Euler steps per chunk) is an int ≥ 1."""
     if not isinstance(num_steps, int) or num_steps < 1:
         raise ValueError(f"num_steps must be an int ≥ 1, got {num_steps!r}")
+
+
+def check_horizon_bounds(kind: str, min_horizon: Any, max_horizon: Any, horizon: int) -> None:
+    """Raises ValueError unless 1 ≤ `min_horizon` ≤ `max_horizon` ≤ `horizon` (the policy's H, in
+    actions), all ints, `max_horizon` None meaning H; `kind` names the strategy in the message."""
+    if not (isinstance(min_horizon, int) and 1 <= min_horizon <= horizon):
+        raise ValueError(f"{kind} min_horizon must be an int in 1…{horizon} (the policy's H), got {min_horizon!r}")
+    if max_horizon is not None and not (isinstance(max_horizon, int) and min_horizon <= max_horizon <= horizon):
+        raise ValueError(f"{kind} max_horizon must be an int in {min_horizon}…{horizon} "
+                         f"(min_horizon … the policy's H) or None, got {max_horizon!r}")

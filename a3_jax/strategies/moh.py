@@ -37,7 +37,7 @@ import jax.numpy as jnp
 from a3_jax import flow
 from a3_jax.commitment import Commitment
 from a3_jax.policy import FlowPolicy, normalization
-from a3_jax.strategies.base import Named, check_num_steps
+from a3_jax.strategies.base import Named, check_horizon_bounds, check_num_steps
 
 Array = jax.Array
 
@@ -136,12 +136,7 @@ class MoH(Named):
             raise ValueError(f"moh ratio must be a finite number > 0, got {self.ratio!r}")
         object.__setattr__(self, "ratio", float(self.ratio))
         check_num_steps(self.num_steps)
-        if not (isinstance(self.min_horizon, int) and 1 <= self.min_horizon <= h):
-            raise ValueError(f"moh min_horizon must be an int in 1…{h} (the policy's H), got {self.min_horizon!r}")
-        if self.max_horizon is not None and not (isinstance(self.max_horizon, int)
-                                                 and self.min_horizon <= self.max_horizon <= h):
-            raise ValueError(f"moh max_horizon must be an int in {self.min_horizon}…{h} "
-                             f"(min_horizon … the policy's H) or None, got {self.max_horizon!r}")
+        check_horizon_bounds("moh", self.min_horizon, self.max_horizon, h)
         if not (isinstance(self.min_voters, int) and 0 <= self.min_voters < len(horizons)):
             raise ValueError(f"moh min_voters must be an int in 0…{len(horizons) - 1} (the policy has "
                              f"{len(horizons)} horizons), got {self.min_voters!r}")
