@@ -208,8 +208,8 @@ from a3_jax import cli, strategies
 from a3_jax.eval import run
 from a3_jax.eval.tasks import TaskSetup
 from toy_env import PointPolicy, PointReach
-env, policy = PointReach(episode_length=20000), PointPolicy(horizon=4, stall=True)
-values = [strategies.parse(name, policy) for name in ("fixed:4", "a3:num_samples=4:num_steps=4")]
+env, policy = PointReach(episode_length=60000), PointPolicy(horizon=4, stall=True)
+values = [strategies.parse(name, policy) for name in ("fixed:4", "a3:num_samples=16:num_steps=16:verify_steps=10")]
 cli._interruptible(lambda: run.evaluate_setup(
     TaskSetup(env, policy, None, None, "toy"), values, pathlib.Path(sys.argv[1]), episodes=32,
     timing=False, trace_envs=0, fields={{"task": "point"}}, settings={{"policy": "toy"}},
@@ -218,7 +218,8 @@ cli._interruptible(lambda: run.evaluate_setup(
 
 
 def test_ctrl_c_stops_at_once_and_keeps_the_finished_strategies(tmp_path):
-    """SIGINT while the second strategy (a long A³ rollout) runs: the process exits within 3 s with
+    """SIGINT while the second strategy (a long A³ rollout: 336 evaluations a decision, about 25 s on
+    an idle 2-core CPU, so it is still running 5 s in) runs: the process exits within 3 s with
     status 130 and one `a3: interrupted` line, the first strategy's unit stays on disk (sealed),
     and there is neither a results file nor any other file in the store. The driver runs the
     evaluation as `a3 eval` does (`cli._interruptible`: in a worker thread, so the signal is handled
