@@ -20,7 +20,6 @@ import argparse
 import json
 import os
 import math
-import platform
 import statistics
 import time
 from pathlib import Path
@@ -38,6 +37,7 @@ from a3_jax import A3Config, models
 from a3_jax.cluster import SCALE_FLOOR
 from a3_jax.commit import mode_scale
 from a3_jax.models.config import ModelConfig
+from a3_jax.provenance import cpu_model
 from a3_jax.policy import PolicyParams
 from a3_jax.provenance import provenance
 from a3_jax.sample import sample_chunks
@@ -418,16 +418,10 @@ def compare(policy, params: PolicyParams, model: TorchActionExpert, config: A3Co
 # --- Timing -----------------------------------------------------------------------------------------
 
 def device_name(device: str) -> str:
-    """The GPU's name (`torch.cuda.get_device_name`) or the CPU model (/proc/cpuinfo)."""
+    """The GPU's name (`torch.cuda.get_device_name`) or the CPU model (`provenance.cpu_model`)."""
     if device == "cuda":
         return torch.cuda.get_device_name()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+    return cpu_model()
 
 
 def median_ms(call: Callable[[int], Any], repeats: int, sync: Callable[[], None], warmup: int = 3) -> float:

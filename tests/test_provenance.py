@@ -19,8 +19,18 @@ def test_provenance_keys_and_fields():
     assert record["task"] == "reach" and record["seed"] == 3
     assert record["device"] == jax.devices()[0].device_kind and record["jax"] == jax.__version__
     json.dumps(record)  # plain JSON
+    assert isinstance(record["cpu"], str) and record["cpu"]
     with pytest.raises(ValueError, match="device"):
         prov.provenance(device="mine")
+
+
+def test_cpu_model_names_the_model_and_its_widest_vector_extension(tmp_path):
+    cpuinfo = tmp_path / "cpuinfo"
+    cpuinfo.write_text("processor\t: 0\nmodel name\t: AMD EPYC\nflags\t\t: fpu sse4_2 avx avx2 avx512f\n")
+    assert prov.cpu_model(str(cpuinfo)) == "AMD EPYC (avx512f)"
+    cpuinfo.write_text("model name\t: Intel Xeon\nflags\t\t: fpu sse4_2 avx avx2\n")
+    assert prov.cpu_model(str(cpuinfo)) == "Intel Xeon (avx2)"
+    assert prov.cpu_model(str(tmp_path / "missing")) == (prov.platform.processor() or prov.platform.machine())
 
 
 @pytest.mark.slow
