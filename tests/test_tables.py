@@ -153,7 +153,11 @@ def test_paired_table_judges_every_method_against_the_first_per_task_and_pooled(
     assert out["all tasks"][1]["vs_first"] == ("A³ wins", pytest.approx(results.mcnemar_p("1" * 16 + "0" * 4,
                                                                                         "0" * 16 + "1" * 4)))
     assert out["all tasks"][1]["vs_first"][1] < 0.05
-    assert "`moh` (policy `moh_model`)" in text and text.count("| all tasks |") == 1
+    assert text.startswith("# `a3` against `moh`\n\nPolicy: `moh_model`, per task.") and text.count("| all tasks |") == 1
+    # Methods on different policies: each label names its own, task by task.
+    on = {task: {**first, "policy": task} for task in ("push", "stack")}
+    text, _ = tables.paired_table({task: [on[task], other] for task in on}, INFO)
+    assert text.startswith("# `a3` (policy `push`, `stack`) against `moh` (policy `moh_model`)\n\nDevice:")
 
 
 def test_baselines_script_tables_the_runs_of_one_perturbation_into_files_of_their_own(tmp_path, monkeypatch):

@@ -343,8 +343,14 @@ def paired_table(per_task: dict[str, list[dict]], info: dict,
     Returns:
       `(markdown, {task or "all": [{strategy, policy, success_rate, …, "vs_first": (verdict, p)}]})`.
     """
-    labels = [f"`{r['strategy']}` (policy `{r['policy']}`)" for r in next(iter(per_task.values()))]
+    def names(column):
+        return ", ".join(f"`{p}`" for p in dict.fromkeys(r["policy"] for r in column))
+
+    columns = list(zip(*per_task.values()))
+    shared = len({names(c) for c in columns}) == 1  # every method on the same policy of each task
+    labels = [f"`{c[0]['strategy']}`" + ("" if shared else f" (policy {names(c)})") for c in columns]
     lines = [f"# {labels[0]} against {', '.join(labels[1:])}", "",
+             (f"Policy: {names(columns[0])}, per task. " if shared else "") +
              f"Device: {info['device']} ({info['platform']}), jax {info['jax']}, {info['date']}; "
              f"{info['episodes']} episodes per cell, every method on the same episodes. Cell: success ± "
              "half-width of the 95 % Wilson interval · mean l* · calls/episode · NFE/episode · the verdict "
@@ -354,7 +360,6 @@ def paired_table(per_task: dict[str, list[dict]], info: dict,
              f"Produced by `{produced_by}`.", "",
              "| task | " + " | ".join(labels) + " |", "| --- |" + " --- |" * len(labels)]
     out = {}
-    columns = list(zip(*per_task.values()))
     for task, rows in [*per_task.items(), ("all tasks", [pooled(list(c)) for c in columns])]:
         first = rows[0]
         judged = [None] + [verdict(first, r) for r in rows[1:]]
