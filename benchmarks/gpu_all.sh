@@ -3,7 +3,8 @@
 #   tables      the main table at 1000 episodes per cell (one process per task, in parallel: it is
 #               compile-bound); no timing, so sharing the device is fine.
 #   throughput  timed, the device to itself: env throughput of pick_place at batch 1 … 32768, then
-#               eval throughput with the policy in the loop at 8192 and 32768.
+#               eval throughput with the policy in the loop at 8192 and 32768 (EVAL_STRATEGIES, default
+#               fixed:1,fixed:H,a3; e.g. add a3:num_steps=5:verify_steps=3, the cheaper A³).
 #   scale       timed: env throughput of the other nominal tasks at batch 1 … 32768.
 #   sweep       the retrained policies: the fixed grid and A³ variants, every task, 1000 episodes
 #               (results already in the work folder are skipped, so a warm machine resumes).
@@ -136,7 +137,7 @@ throughput)
     --batch-sizes $SIZES --cpu-steps 200 --merge --out "$WORK/env_throughput.json"
   pack
   timeout "$(left $((END - 10)))" python3 benchmarks/eval_throughput.py --batch-sizes 8192,32768 --merge \
-    --out "$WORK/eval_throughput.json" ;;
+    ${EVAL_STRATEGIES:+--strategies "$EVAL_STRATEGIES"} --out "$WORK/eval_throughput.json" ;;
 scale)
   cp -n benchmarks/results/env_throughput.json "$WORK/" 2>/dev/null
   timeout "$(left $((END - 10)))" python3 benchmarks/env_throughput.py --tasks push stack peg_insert reach \

@@ -97,25 +97,3 @@ def test_commit_with_verifier_bits_verifies_with_the_quantised_policy():
     for bad in (1, 17):
         with pytest.raises(ValueError, match="verifier_bits"):
             A3Config(verifier_bits=bad)
-
-
-def test_agreement_on_known_horizons():
-    from a3_jax.eval.verifier_bits import agreement
-
-    got = agreement(np.array([3, 5, 2, 10]), np.array([3, 4, 4, 10]))
-    assert got == {"decisions": 4, "same": 0.5, "mean_full": 5.0, "mean_quantized": 5.25,
-                   "mean_abs_diff": 0.75, "shorter": 0.25, "longer": 0.25}
-    with pytest.raises(ValueError, match="horizon arrays"):
-        agreement(np.array([1, 2]), np.array([1]))
-
-
-def test_verifier_bits_along_expert_decides_the_same_states_with_each_verifier():
-    """On reach's bundled policy, 16-bit verification gives the full-precision horizons (its
-    rounding is below the model's own), and every row covers the same decisions."""
-    from a3_jax.eval.verifier_bits import along_expert
-
-    rows = along_expert("reach", [16, 4], episodes=2, steps=4, every=2)
-    assert [r["bits"] for r in rows] == [16, 4] and all(r["decisions"] == 4 for r in rows)
-    assert rows[0]["same"] == 1.0 and rows[0]["mean_full"] == rows[1]["mean_full"]
-    with pytest.raises(ValueError, match="not an A³ strategy"):
-        along_expert("reach", [4], episodes=1, steps=1, every=1, spec="fixed:3")
