@@ -8,6 +8,7 @@ import pytest
 
 from a3_jax.eval.agreement import FRESH, agreement, along_expert, decisions, parse_variant
 from a3_jax.eval.tasks import load_task
+from toy_policies import TargetPolicy
 
 
 def test_agreement_on_known_horizons():
@@ -29,6 +30,8 @@ def test_parse_variant_reads_spec_and_dtype():
         parse_variant("a3@int8", policy)
     with pytest.raises(ValueError, match="not an A³ strategy"):
         parse_variant("fixed:3", policy)
+    with pytest.raises(ValueError, match="needs a FlaxPolicy"):
+        parse_variant("a3@bfloat16", TargetPolicy(horizon=4, action_dim=2))
 
 
 def test_fresh_noise_redraws_the_decision_and_bf16_computes_in_bf16():

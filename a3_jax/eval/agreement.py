@@ -19,8 +19,9 @@ import numpy as np
 
 from a3_jax import strategies
 from a3_jax.eval.mode_structure import expert_decisions
-from a3_jax.eval.tasks import load_task
+from a3_jax.eval.tasks import TaskSetup, load_task
 from a3_jax.models.config import DTYPES
+from a3_jax.policy import FlowPolicy
 
 FRESH = "fresh-noise"
 """The variant name of the reference decided with other keys (its tolerance)."""
@@ -39,7 +40,7 @@ def agreement(reference: np.ndarray, variant: np.ndarray) -> dict:
             "shorter": float(np.mean(variant < reference)), "longer": float(np.mean(variant > reference))}
 
 
-def parse_variant(name: str, policy):
+def parse_variant(name: str, policy: FlowPolicy):
     """The A³ strategy of the variant `SPEC[@DTYPE]` on `policy` (recomputed in DTYPE if given).
 
     Raises:
@@ -49,6 +50,9 @@ def parse_variant(name: str, policy):
     if dtype:
         if dtype not in DTYPES:
             raise ValueError(f"variant {name!r}: dtype must be one of {DTYPES}, got {dtype!r}")
+        if not hasattr(getattr(policy, "module", None), "config"):
+            raise ValueError(f"variant {name!r}: another dtype needs a FlaxPolicy of the reference "
+                             f"action expert (its ModelConfig), got {type(policy).__name__}")
         config = dataclasses.replace(policy.module.config, dtype=dtype)
         policy = dataclasses.replace(policy, module=policy.module.clone(config=config))
     strategy = strategies.parse(spec, policy)
@@ -57,7 +61,7 @@ def parse_variant(name: str, policy):
     return strategy
 
 
-def decisions(setup, strategy, fresh: bool = False):
+def decisions(setup: TaskSetup, strategy, fresh: bool = False):
     """Jitted `(obs (B, …), keys (B,)) -> Commitment` (batched): the A³ `strategy`'s decisions on
     the task `setup`'s observations (A³ keeps no state); `fresh`: each key is folded with 1 first,
     so the same call draws other noise."""
