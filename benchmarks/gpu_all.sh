@@ -13,8 +13,8 @@
 #               --xla_gpu_deterministic_ops (four processes at once).
 #   ablation    the released options of the authors' code, one at a time, on push and stack (1000 episodes).
 #   baselines   every commitment rule (BASELINE_SPECS) on every task at 1000 episodes beside the main
-#               table's grid and A³ (benchmarks/baselines.py builds baselines.md), then A³ at wider δ
-#               and with the paper's W4A4 verifier.
+#               table's grid and A³ (benchmarks/baselines.py builds baselines.md), after A³ at wider δ,
+#               with the paper's W4A4 verifier and with fewer steps (SWEEP_SPECS).
 #   perturbed   the fixed grid, A³ and the baselines under each observation perturbation (noise, mask,
 #               stale) and unperturbed on the nominal tasks, 1000 episodes (baselines_P.md per
 #               perturbation, robustness.md side by side).
@@ -160,13 +160,14 @@ sweep)
 baselines)
   # Every method on the main table's episodes (untimed, one process per task and method at once), beside
   # its fixed grid and A³ (same seed, same episodes: copied from benchmarks/results/main_table_gpu/);
-  # first A³ at two wider thresholds and with the W4A4 verifier into the sweep (issue #13's open
-  # question; SWEEP_SPECS="" skips them), then the nominal tasks, then the dynamic ones (TASKS="$NOMINAL"
+  # first A³ at two wider thresholds, with the W4A4 verifier (issue #13's open question) and the two
+  # cheaper A³ of benchmarks/results/agreement_cpu/ into the sweep (SWEEP_SPECS="" skips them), then
+  # the nominal tasks, then the dynamic ones (TASKS="$NOMINAL"
   # … skips those: files already made are not made again).
   mkdir -p "$WORK/baselines"
   cp -n benchmarks/results/main_table_gpu/*__{fixed-grid,a3,a3-released}.json "$WORK/baselines/"  # the sweep ran a3-released
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.03
-  evaluate_wave "$NOMINAL" "${SWEEP_SPECS-a3:delta_scale=1.5 a3:delta_scale=2 a3:verifier_bits=4}"
+  evaluate_wave "$NOMINAL" "${SWEEP_SPECS-a3:delta_scale=1.5 a3:delta_scale=2 a3:verifier_bits=4 a3:verify_steps=3 a3:num_steps=5:verify_steps=3}"
   evaluate_wave push "bid:weak=push_weak" baselines
   evaluate_wave "$NOMINAL" "$BASELINE_SPECS" baselines
   while [ "$(jobs -r | wc -l)" -gt 8 ]; do sleep 10; pack; done
