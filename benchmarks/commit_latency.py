@@ -17,7 +17,6 @@ from the same weights). Results go to a JSON file with the device.
 """
 
 import argparse
-import dataclasses
 import itertools
 import json
 import time
@@ -50,12 +49,9 @@ def median_time(fn, args_for, repeats: int) -> float:
 def bundled(name: str, dtype: str | None) -> tuple:
     """(policy, params, ModelConfig) of the bundled policy `name`, computing in `dtype` if given."""
     policy, params = models.load(name)
-    config = models.ModelConfig.from_dict(models.info(name)["model"])
-    if dtype is not None and dtype != config.dtype:
-        config = dataclasses.replace(config, dtype=dtype)
-        policy = dataclasses.replace(models.make_policy(config), mode_scale=policy.mode_scale,
-                                     default_horizon=policy.default_horizon)
-    return policy, params, config
+    if dtype is not None:
+        policy = models.with_dtype(policy, dtype)
+    return policy, params, policy.module.config
 
 
 def random_weights(preset: str, horizon: int, action_dim: int = 7, obs_dim: int = 32) -> tuple:

@@ -37,9 +37,8 @@ from a3_jax import A3Config, models
 from a3_jax.cluster import SCALE_FLOOR
 from a3_jax.commit import mode_scale
 from a3_jax.models.config import ModelConfig
-from a3_jax.provenance import cpu_model
 from a3_jax.policy import PolicyParams
-from a3_jax.provenance import provenance
+from a3_jax.provenance import cpu_model, provenance
 from a3_jax.sample import sample_chunks
 
 LAYER_NORM_EPS = 1e-6  # flax.linen.LayerNorm's default (torch's is 1e-5)

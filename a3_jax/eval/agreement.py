@@ -8,19 +8,16 @@ moves no more decisions than the noise does changes nothing that more episodes o
 would not change too.
 
 A variant is `SPEC[@DTYPE]`: an A³ spec of the strategy grammar (`a3:verify_steps=2`), optionally
-computed in another dtype of `ModelConfig.DTYPES` (`a3@bfloat16`: every network evaluation of the
+computed in another dtype (`models.with_dtype`; `a3@bfloat16`: every network evaluation of the
 decision in bf16, parameters as stored). `agreement` is pure NumPy over the horizons.
 """
-
-import dataclasses
 
 import jax
 import numpy as np
 
-from a3_jax import strategies
+from a3_jax import models, strategies
 from a3_jax.eval.mode_structure import expert_decisions
 from a3_jax.eval.tasks import TaskSetup, load_task
-from a3_jax.models.config import DTYPES
 from a3_jax.policy import FlowPolicy
 
 FRESH = "fresh-noise"
@@ -44,17 +41,11 @@ def parse_variant(name: str, policy: FlowPolicy):
     """The A³ strategy of the variant `SPEC[@DTYPE]` on `policy` (recomputed in DTYPE if given).
 
     Raises:
-      ValueError: SPEC is not an A³ spec, or DTYPE is not one of `DTYPES`.
+      ValueError: SPEC is not an A³ spec, or `models.with_dtype` refuses DTYPE or the policy.
     """
     spec, _, dtype = name.partition("@")
     if dtype:
-        if dtype not in DTYPES:
-            raise ValueError(f"variant {name!r}: dtype must be one of {DTYPES}, got {dtype!r}")
-        if not hasattr(getattr(policy, "module", None), "config"):
-            raise ValueError(f"variant {name!r}: another dtype needs a FlaxPolicy of the reference "
-                             f"action expert (its ModelConfig), got {type(policy).__name__}")
-        config = dataclasses.replace(policy.module.config, dtype=dtype)
-        policy = dataclasses.replace(policy, module=policy.module.clone(config=config))
+        policy = models.with_dtype(policy, dtype)
     strategy = strategies.parse(spec, policy)
     if not hasattr(strategy, "config"):
         raise ValueError(f"{spec!r} is not an A³ strategy")

@@ -14,6 +14,7 @@ Observations are dicts `{"state": (obs_dim,) float32, "task": () int32}`; a mode
 zero-pads them. The state is raw: the policy normalises it with its task's statistics.
 """
 
+import dataclasses
 import functools
 from typing import Any
 
@@ -35,6 +36,22 @@ def make_policy(config: ModelConfig) -> FlaxPolicy:
                       attention_method="attention",
                       horizons_method="horizon_velocities" if config.horizons else None,
                       discrete_method="discrete_actions" if config.action_bins else None)
+
+
+def with_dtype(policy: FlaxPolicy, dtype: str) -> FlaxPolicy:
+    """`policy` (the reference action expert's) computing in `dtype`, one of `ModelConfig`'s
+    `DTYPES`: the same parameters (stored float32), mode scale, default horizon and capabilities.
+
+    Raises:
+      ValueError: `policy` is not one of the reference action expert, or `dtype` is unknown.
+    """
+    module = getattr(policy, "module", None)
+    if not isinstance(module, ActionExpert):
+        raise ValueError(f"another dtype needs a FlaxPolicy of the reference action expert (its ModelConfig), "
+                         f"got {type(policy).__name__}")
+    config = dataclasses.replace(module.config, dtype=dtype)
+    config.validate()
+    return dataclasses.replace(policy, module=module.clone(config=config))
 
 
 def make_obs(state: Any, task: Any = 0) -> dict:
