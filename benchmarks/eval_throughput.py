@@ -4,9 +4,9 @@ For each strategy (fixed:1, fixed:H, a3 by default) and batch size N: one whole-
 N environments of the task with its bundled policy. All rollouts are compiled ahead of time in
 parallel threads, then each is timed on one run, one at a time (`a3_jax.eval.throughput.
 batch_throughput`). The results file is rewritten after every row. Reported: simulated env-steps/s
-(N·T per wall second), executed env-steps/s (steps of still-running episodes), decisions/s, and the
+(N·T per wall second), executed env-steps/s (steps of still-running episodes), decisions/s, the
 waste ratio `spent/needed` of policy lanes (the harness serves decisions in batches of `capacity`;
-1.0 = no padding).
+1.0 = no padding) and the rollout's peak device memory (XLA's buffer assignment), per 1000 envs.
 
     python benchmarks/eval_throughput.py --batch-sizes 1024,8192,32768 --out benchmarks/results/eval_throughput.json
 """
@@ -64,7 +64,8 @@ def main() -> None:
         rows.append(row)
         tqdm.write(f"{row['strategy']:>9} N={row['num_envs']:>6}: {row['sim_steps_per_s']:>12,.0f} env-steps/s "
                    f"({row['executed_steps_per_s']:>12,.0f} executed), {row['decisions_per_s']:>10,.0f} "
-                   f"decisions/s, waste {row['waste']:.3f}, compile {row['compile_s']:.0f} s")
+                   f"decisions/s, waste {row['waste']:.3f}, compile {row['compile_s']:.0f} s, "
+                   f"{row['memory_mib_per_1000_envs']:.0f} MiB per 1000 envs")
         merged = throughput.merge_rows(previous, rows, names)
         out.write_text(json.dumps({"meta": info, "rows": merged}, indent=1))
 

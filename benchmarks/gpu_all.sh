@@ -5,6 +5,8 @@
 #   throughput  timed, the device to itself: env throughput of pick_place at batch 1 … 32768, then
 #               eval throughput with the policy in the loop at 8192 and 32768 (EVAL_STRATEGIES, default
 #               fixed:1,fixed:H,a3; e.g. add a3:num_steps=5:verify_steps=3, the cheaper A³).
+#   loop        timed: eval throughput at 1024, 8192, 32768 (EVAL_STRATEGIES, default with the cheaper
+#               A³) with peak memory, then the CLI's start-up (benchmarks/startup.py) on the GPU.
 #   scale       timed: env throughput of the other nominal tasks at batch 1 … 32768.
 #   sweep       the retrained policies: the fixed grid and A³ variants, every task, 1000 episodes
 #               (results already in the work folder are skipped, so a warm machine resumes).
@@ -43,8 +45,8 @@
 # returns few files and refuses names with '+', which results files have); unpack it here and
 # rebuild the tables with main_table.py --table-only / ablation.py --tasks "" --out DIR.
 source benchmarks/gpu_env.sh
-PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|perf|torch|delay|moh OUT [SECONDS]}
-OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|perf|torch|delay|moh OUT [SECONDS]}
+PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|loop|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|perf|torch|delay|moh OUT [SECONDS]}
+OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|loop|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|perf|torch|delay|moh OUT [SECONDS]}
 END=$((SECONDS + ${3:-560}))
 WORK=/tmp/a3_gpu_results
 SIZES="1 8 64 512 4096 16384 32768"
@@ -138,6 +140,16 @@ throughput)
   pack
   timeout "$(left $((END - 10)))" python3 benchmarks/eval_throughput.py --batch-sizes 8192,32768 --merge \
     ${EVAL_STRATEGIES:+--strategies "$EVAL_STRATEGIES"} --out "$WORK/eval_throughput.json" ;;
+loop)
+  # Timed, the device to itself: eval throughput of pick_place with the policy in the loop at 1024,
+  # 8192 and 32768 environments (EVAL_STRATEGIES, default fixed:1, fixed:H, A³ and the cheaper A³),
+  # peak memory per 1000 environments included; then the CLI's start-up on this machine (startup.py:
+  # the first `a3 eval` result with a cold and a warm compilation cache).
+  timeout "$(left $((END - 150)))" python3 benchmarks/eval_throughput.py --batch-sizes 1024,8192,32768 --no-progress \
+    --strategies "${EVAL_STRATEGIES:-fixed:1,fixed:10,a3,a3:num_steps=5:verify_steps=3}" --out "$WORK/eval_throughput_loop.json"
+  pack
+  timeout "$(left $((END - 10)))" python3 benchmarks/startup.py --source now=. --repeats 3 --platform cuda \
+    --eval "--task pick_place --strategy a3 --episodes 1000" --out "$WORK/startup_gpu.json" ;;
 scale)
   cp -n benchmarks/results/env_throughput.json "$WORK/" 2>/dev/null
   timeout "$(left $((END - 10)))" python3 benchmarks/env_throughput.py --tasks push stack peg_insert reach \
@@ -285,7 +297,7 @@ moh)
   done
   wait_packing
   tail -n 3 "$WORK"/logs/train_moh.log; ls "$WORK/moh_policy" ;;
-*) echo "unknown phase $PHASE (train, paper, tables, throughput, scale, ablation, sweep, determinism, determinism_cost, baselines, perturbed, perf, torch, delay, moh)"; exit 2 ;;
+*) echo "unknown phase $PHASE (train, paper, tables, throughput, loop, scale, ablation, sweep, determinism, determinism_cost, baselines, perturbed, perf, torch, delay, moh)"; exit 2 ;;
 esac
 pack
 echo "$PHASE done with $(left) s left"

@@ -255,9 +255,9 @@ def report(result: dict, torch_result: dict | None) -> str:
                   f"{best['commit_ms']:.2f} ms = {best['commit_ms'] / floor:.1f}× the floor, "
                   f"{best['commit_ms'] / launch_floor:.2f}× the launch-bound floor, "
                   f"{best['commit_over_plain']:.2f}× its plain sample."]
-        torch_row = torch_rows.get(horizon)
-        if torch_row:
-            timed = {m: torch_row[m + "_ms"] for m in TORCH_MODES if m + "_ms" in torch_row}
+        torch_row = torch_rows.get(horizon, {})
+        timed = {m: torch_row[m + "_ms"] for m in TORCH_MODES if m + "_ms" in torch_row}
+        if timed:
             peer = min(timed, key=timed.get)
             lines.append("- PyTorch peer (same weights and decision, `torch_reference.py`): " + ", ".join(
                 f"{m[6:]} {v:.2f} ms" for m, v in timed.items()) + f"; a3_jax is "

@@ -35,9 +35,16 @@ def load() -> float:
     return os.getloadavg()[0]
 
 
+PLATFORM = "cpu"
+"""The JAX platform the timed commands run on (`--platform`)."""
+
+
 def environment(source: Path, **extra: str) -> dict:
+    """The timed command's environment: `source` first on the path (the rest of PYTHONPATH kept, e.g.
+    carried wheels), JAX on `PLATFORM`, no inherited XLA flags or cache directory."""
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_COMPILATION_CACHE_DIR")}
-    return {**env, "PYTHONPATH": str(source), "JAX_PLATFORMS": "cpu", **extra}
+    path = os.pathsep.join(p for p in (str(source), os.environ.get("PYTHONPATH", "")) if p)
+    return {**env, "PYTHONPATH": path, "JAX_PLATFORMS": PLATFORM, **extra}
 
 
 def has_cache_flag(source: Path) -> bool:
@@ -118,13 +125,6 @@ def measure(label: str, source: Path, argv: list[str], repeats: int) -> dict:
     return row
 
 
-def cpu_model() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return "unknown"
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--source", action="append", required=True, metavar="LABEL=DIR",
@@ -133,8 +133,11 @@ def main() -> None:
                         help="arguments of the timed `a3 eval` (its --out goes to a temporary directory); "
                              "empty: time the help only")
     parser.add_argument("--repeats", type=int, default=5, help="runs of each --help")
+    parser.add_argument("--platform", default="cpu", help="JAX_PLATFORMS of the timed commands (cuda on a GPU)")
     parser.add_argument("--out", default="benchmarks/results/startup_cpu.json")
     args = parser.parse_args()
+    global PLATFORM
+    PLATFORM = args.platform
     rows = []
     with tempfile.TemporaryDirectory(prefix="a3_startup_out_") as out_dir:
         argv = [*args.eval.split(), "--out", out_dir] if args.eval else []
@@ -142,9 +145,11 @@ def main() -> None:
             label, _, directory = spec.partition("=")
             rows.append(measure(label, Path(directory).resolve(), argv, args.repeats))
     import jax  # noqa: PLC0415  (after the runs: only for the provenance line)
+    from a3_jax.provenance import cpu_model  # noqa: PLC0415
 
     meta = {"machine": f"{os.cpu_count()}-core CPU, "
                        f"{os.sysconf('SC_PAGE_SIZE') * os.sysconf('SC_PHYS_PAGES') / 2**30:.0f} GiB, {cpu_model()}",
+            "platform": args.platform, "device": jax.devices(args.platform)[0].device_kind,
             "jax": jax.__version__, "python": sys.version.split()[0], "eval": args.eval,
             "date": time.strftime("%Y-%m-%d %H:%M"), "load": round(load(), 1)}
     out = Path(args.out)

@@ -222,6 +222,20 @@ def decision_noises(key: jax.Array, config: A3Config, horizon: int, action_dim: 
     return np.array(sample), np.array(verify)
 
 
+def finite_median(values: torch.Tensor) -> torch.Tensor:
+    """The median of the finite entries of a 1-D tensor (the mean of the middle two for an even
+    count, as `jnp.nanmedian`), NaN where none is finite: `torch.nanquantile` without its
+    data-dependent check, so that `torch.compile(fullgraph=True)` captures the decision whole."""
+    finite = torch.isfinite(values)
+    count = finite.sum()
+    ordered = torch.sort(torch.where(finite, values, torch.inf)).values
+    position = (count - 1).clamp(min=0) * 0.5
+    low = ordered.index_select(0, position.floor().long().view(1))[0]
+    high = ordered.index_select(0, position.ceil().long().view(1))[0]
+    median = low + (high - low) * (position - position.floor())
+    return torch.where(count > 0, median, torch.nan)
+
+
 def make_decision(model: TorchActionExpert, config: A3Config, scale: float | None,
                   velocity: Callable | None = None) -> Callable:
     """A³'s decision in eager PyTorch on injected noises (DESIGN §4), no host syncs inside.
@@ -284,7 +298,7 @@ def make_decision(model: TorchActionExpert, config: A3Config, scale: float | Non
         if fixed_unit is None:
             off = torch.where(eye | ~torch.isfinite(dist), torch.inf, dist)
             nearest = off.amin(-1)
-            median = torch.nanquantile(torch.where(torch.isfinite(nearest), nearest, torch.nan), 0.5)
+            median = finite_median(nearest)
             unit = torch.where(torch.isfinite(median), median, 1.0).clamp_min(SCALE_FLOOR)
         else:
             unit = fixed_unit
@@ -519,11 +533,15 @@ def time_horizon(preset: str, horizon: int, config: A3Config, repeats: int, devi
     with torch.inference_mode():
         for name, fn in torch_modes(model, config, mode_scale(policy, config), device, compile_mode,
                                     compile_scope).items():
-            start = time.perf_counter()
-            fn(*states[0])
-            sync()
-            row[f"{name}_first_call_s"] = time.perf_counter() - start
-            row[f"{name}_ms"] = median_ms(lambda i: fn(*states[i]), repeats, sync)
+            try:  # one mode failing to build (a compiler error, say) is recorded; the others still run
+                start = time.perf_counter()
+                fn(*states[0])
+                sync()
+                row[f"{name}_first_call_s"] = time.perf_counter() - start
+                row[f"{name}_ms"] = median_ms(lambda i: fn(*states[i]), repeats, sync)
+            except Exception as error:
+                row[f"{name}_error"] = f"{type(error).__name__}: {error}"[:500]
+                print(f"H={horizon} {name} failed: {row[f'{name}_error']}", flush=True)
     return row
 
 
@@ -545,10 +563,15 @@ def markdown(result: dict) -> str:
     lines += ["| H | NFE | " + " | ".join(MODES) + " | commit / torch best |",
               "|---|---|" + "---|" * (len(MODES) + 1)]
     for row in result["rows"]:
-        cells = [f"{row[m + '_ms']:.2f}" if m + "_ms" in row else "–" for m in MODES]
-        best = min(row[m + "_ms"] for m in MODES[2:] if m + "_ms" in row)
-        lines.append(f"| {row['horizon']} | {row['nfe']} | " + " | ".join(cells)
-                     + f" | {row['jax_commit_ms'] / best:.2f} |")
+        cells = [f"{row[m + '_ms']:.2f}" if m + "_ms" in row else "failed" if m + "_error" in row else "–"
+                 for m in MODES]
+        best = min((row[m + "_ms"] for m in MODES[2:] if m + "_ms" in row), default=None)
+        ratio = f"{row['jax_commit_ms'] / best:.2f}" if best else "–"
+        lines.append(f"| {row['horizon']} | {row['nfe']} | " + " | ".join(cells) + f" | {ratio} |")
+    failures = [f"H={row['horizon']} {m}: {row[m + '_error']}" for row in result["rows"] for m in MODES
+                if m + "_error" in row]
+    if failures:
+        lines += ["", "Failed to build or run: " + "; ".join(failures)]
     check = result.get("check")
     if check:
         lines += ["", "Equality on this device (float32 random-weight model, noises of `commit`'s key): "

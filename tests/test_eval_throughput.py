@@ -34,6 +34,17 @@ def test_batch_throughput_times_every_strategy_and_size_and_reports_the_rollouts
     assert (row["spent"], row["needed"]) == (int(out.spent), int(out.needed))
     assert row["decisions_per_s"] == pytest.approx(decisions / row["wall_s"])
     assert rows[0]["mean_horizon"] == 1.0 and 1 < row["mean_horizon"] <= 3
+    by = {(r["strategy"], r["num_envs"]): r for r in rows}
+    assert by["fixed:3", 4]["memory_mib"] > by["fixed:3", 2]["memory_mib"] > 0  # more environments, more memory
+    assert row["memory_mib_per_1000_envs"] == pytest.approx(row["memory_mib"] * 1000 / 4)
+
+
+def test_peak_memory_counts_the_arguments_and_the_temporaries():
+    x = jax.numpy.ones((256, 1024), jax.numpy.float32)  # 1 MiB
+    keep = jax.jit(lambda v: v.sum()).lower(x).compile()
+    grow = jax.jit(lambda v: (jax.numpy.tanh(v) @ v.T).sum() + jax.numpy.concatenate([v, v]).sum()).lower(x).compile()
+    assert throughput.peak_memory_bytes(keep) >= 2 ** 20
+    assert throughput.peak_memory_bytes(grow) > throughput.peak_memory_bytes(keep)
 
 
 def test_merge_rows_replaces_what_was_measured_again_and_orders_by_size_then_strategy():

@@ -66,3 +66,23 @@ def test_same_decisions(ref, tiny):
 def test_rejects_options_it_does_not_implement(ref, tiny):
     with pytest.raises(ValueError, match="verification"):
         ref.make_decision(tiny[3], A3Config(verification="released"), None)
+
+
+@pytest.mark.parametrize("values", [[3.0, np.inf, 1.0, 2.0], [4.0, 1.0, np.nan, 2.0, 8.0], [np.inf, np.nan],
+                                    [5.0]])
+def test_finite_median_is_nanmedian(ref, values):
+    finite = [v for v in values if np.isfinite(v)]
+    want = np.median(finite) if finite else np.nan
+    got = float(ref.finite_median(torch.tensor(values, dtype=torch.float32)))
+    assert got == pytest.approx(want, nan_ok=True)
+
+
+def test_decision_compiles_whole(ref, tiny):
+    """`torch.compile(fullgraph=True)` of the timed decision captures it without a graph break
+    (the GPU timing compiles the decision whole; a data-dependent op there would raise)."""
+    cfg, policy, params, model = tiny
+    modes = ref.torch_modes(model, CONFIG, None, "cpu", "default", "velocity")
+    captured = torch.compile(modes["torch_eager"], backend="eager", fullgraph=True)
+    with torch.inference_mode():
+        actions, horizon = captured(*ref._torch_obs(ref.random_observations(cfg, 1, 2)[0]))[:2]
+    assert actions.shape == (cfg.horizon, cfg.action_dim) and 1 <= int(horizon) <= cfg.horizon

@@ -37,6 +37,8 @@ class CompiledEvaluation(NamedTuple):
     run: Callable  # compiled: (params, key, env_ids (N,), episode_ids (N,), strategy_state) -> Rollout
     state: Any  # the strategy's initial state, leaves (N, …)
     compile_s: float  # seconds spent lowering and compiling
+    memory_bytes: int  # XLA's peak device memory of the program (its buffer assignment: arguments,
+    # outputs and temporaries live at once), known before it runs
 
 
 def compile_evaluation(setup: TaskSetup, strategy: strategies.Strategy, num_envs: int,
@@ -47,7 +49,16 @@ def compile_evaluation(setup: TaskSetup, strategy: strategies.Strategy, num_envs
     start = time.perf_counter()
     run = compiled_rollout(setup.env, strategy, num_envs, capacity, setup.observe).lower(
         setup.params, jax.random.key(0), ids, ids, state).compile()
-    return CompiledEvaluation(strategy, num_envs, capacity, run, state, time.perf_counter() - start)
+    seconds = time.perf_counter() - start
+    return CompiledEvaluation(strategy, num_envs, capacity, run, state, seconds, peak_memory_bytes(run))
+
+
+def peak_memory_bytes(program) -> int:
+    """XLA's peak device memory of a compiled program, bytes (`memory_analysis().peak_memory_in_bytes`,
+    or arguments + outputs + temporaries − aliased where a backend leaves the peak at 0)."""
+    stats = program.memory_analysis()
+    return int(stats.peak_memory_in_bytes or stats.argument_size_in_bytes + stats.output_size_in_bytes
+               + stats.temp_size_in_bytes - stats.alias_size_in_bytes)
 
 
 def time_evaluation(setup: TaskSetup, compiled: CompiledEvaluation) -> dict:
@@ -56,7 +67,8 @@ def time_evaluation(setup: TaskSetup, compiled: CompiledEvaluation) -> dict:
 
     Returns a row: strategy (its name), num_envs, capacity, episode_steps (T), compile_s, wall_s,
     sim_steps_per_s, executed_steps_per_s, decisions_per_s (per wall second), success_rate,
-    mean_horizon (actions per decision), spent and needed (policy lanes), waste (spent/needed).
+    mean_horizon (actions per decision), spent and needed (policy lanes), waste (spent/needed),
+    memory_mib (the program's peak device memory) and memory_mib_per_1000_envs.
     """
     ids = np.arange(compiled.num_envs, dtype=np.int32)
     start = time.perf_counter()
@@ -72,7 +84,9 @@ def time_evaluation(setup: TaskSetup, compiled: CompiledEvaluation) -> dict:
             "success_rate": float(np.mean(out.stats.success)),
             "mean_horizon": float(np.sum(out.stats.horizon_sum)) / max(decisions, 1),
             "spent": int(out.spent), "needed": int(out.needed),
-            "waste": int(out.spent) / max(int(out.needed), 1)}
+            "waste": int(out.spent) / max(int(out.needed), 1),
+            "memory_mib": compiled.memory_bytes / 2 ** 20,
+            "memory_mib_per_1000_envs": compiled.memory_bytes / 2 ** 20 * 1000 / compiled.num_envs}
 
 
 def batch_throughput(setup: TaskSetup, values: list[strategies.Strategy], batch_sizes: list[int], *,
