@@ -23,7 +23,7 @@
 #   perf        timed, the device to itself: a3_jax's decision under its compile variants, the card's
 #               rates and a kernel profile (benchmarks/perf.py), large preset, H = 10, 20, 50, K = 8.
 #   torch       timed: its PyTorch peer (benchmarks/torch_reference.py: eager, torch.compile, CUDA
-#               graphs; needs torch on the machine), then perf_gpu.md joining both.
+#               graphs; needs torch on the machine), then perf.md joining both.
 # The timed phases add to the results files (--merge: same device kept, another device starts a new
 # file). A warm machine keeps the work folder between calls, so the files measured by an earlier call
 # are kept; on a fresh machine the copies of benchmarks/results/ that travel with the checkout start
@@ -213,21 +213,21 @@ perf)
   # one process per flag set; each step gets its share of the time (rows are written as measured).
   T=$((END - SECONDS))
   timeout "$(left $((END - T * 45 / 100)))" python3 benchmarks/perf.py measure --label default --merge --horizons 10 \
-    --out "$WORK/perf_gpu.json" > "$WORK/logs/perf_default.log" 2>&1
+    --out "$WORK/perf.json" > "$WORK/logs/perf_default.log" 2>&1
   pack
   timeout "$(left $((END - T * 20 / 100)))" python3 benchmarks/perf.py measure --label default --merge --horizons 20,50 \
-    --variants scan,unroll_depth,unroll_both --out "$WORK/perf_gpu.json" >> "$WORK/logs/perf_default.log" 2>&1
+    --variants scan,unroll_depth,unroll_both --out "$WORK/perf.json" >> "$WORK/logs/perf_default.log" 2>&1
   pack
   XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" timeout "$(left $((END - 10)))" \
     python3 benchmarks/perf.py measure --label graphs --merge --variants scan,unroll_depth --horizons 10 \
-    --out "$WORK/perf_gpu.json" > "$WORK/logs/perf_graphs.log" 2>&1
-  python3 benchmarks/perf.py report --out "$WORK/perf_gpu.json" > /dev/null
+    --out "$WORK/perf.json" > "$WORK/logs/perf_graphs.log" 2>&1
+  python3 benchmarks/perf.py report --out "$WORK/perf.json" > /dev/null
   tail -n 20 "$WORK"/logs/perf_*.log ;;
 torch)
   # The PyTorch peer (needs torch on the machine), then the report joining it to the perf phase's file.
   timeout "$(left $((END - 20)))" python3 benchmarks/torch_reference.py time --preset large --horizons ${PERF_HORIZONS:-10,20,50} \
     --check-count 20 --out "$WORK/perf_torch_gpu" > "$WORK/logs/perf_torch.log" 2>&1
-  [ -f "$WORK/perf_gpu.json" ] && python3 benchmarks/perf.py report --out "$WORK/perf_gpu.json" \
+  [ -f "$WORK/perf.json" ] && python3 benchmarks/perf.py report --out "$WORK/perf.json" \
     --torch "$WORK/perf_torch_gpu.json" > /dev/null
   tail -n 20 "$WORK/logs/perf_torch.log" ;;
 determinism)

@@ -16,11 +16,11 @@ markdown table with the floor: per dependent step, max(weight bytes / bandwidth,
 rate) summed over the decision's `num_steps + verify_steps` dependent steps and its encode, and the
 launch-bound floor, those dependent steps × the smallest per-step time any variant reached.
 
-    python benchmarks/perf.py measure --label default --out benchmarks/results/perf_gpu.json
+    python benchmarks/perf.py measure --label default --out benchmarks/results/perf.json
     XLA_FLAGS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL python benchmarks/perf.py measure \\
-        --label graphs --merge --out benchmarks/results/perf_gpu.json
-    python benchmarks/perf.py report --out benchmarks/results/perf_gpu.json \\
-        --torch benchmarks/results/perf_torch_gpu.json           # writes perf_gpu.md
+        --label graphs --merge --out benchmarks/results/perf.json
+    python benchmarks/perf.py report --out benchmarks/results/perf.json \\
+        --torch benchmarks/results/perf_torch_gpu.json           # writes perf.md
 """
 
 import argparse
@@ -232,39 +232,47 @@ def report(result: dict, torch_result: dict | None) -> str:
                  f"in straight-line code (XLA_FLAGS `{c['xla_flags'] or 'none'}`)"
                  for label, c in result["card"].items()), ""]
     torch_rows = {r["horizon"]: r for r in (torch_result or {}).get("rows", [])}
-    for horizon in sorted({r["horizon"] for r in rows}):
+    for horizon in sorted({r["horizon"] for r in rows} | set(torch_rows)):
         at_h = [r for r in rows if r["horizon"] == horizon]
-        best_step = min(r["plain_ms"] / r["num_steps"] for r in at_h)
-        work = {key[5:]: value for key, value in at_h[0].items() if key.startswith("work_")}
-        floor = floor_ms(work, card, at_h[0]["num_steps"], at_h[0]["verify_steps"])
-        launch_floor = work["dependent_steps"] * best_step
-        best = min(at_h, key=lambda r: r["commit_ms"])
-        lines += [f"## H = {horizon} (NFE {work['nfe']}, {work['dependent_steps']} dependent steps, "
-                  f"{work['nfe'] * work['chunk_flops'] / 1e9:.0f} GFLOP a decision)", "",
-                  "| XLA flags | loops | commit ms | plain ms | commit / plain | verify ms | compile s "
-                  "| kernels / decision | device busy |", "|---|---|---|---|---|---|---|---|---|"]
-        for r in at_h:
-            busy = (f"{r['commit_device_busy_ms'] / r['commit_ms']:.0%}" if "commit_device_busy_ms" in r else "–")
-            kernels = f"{r['commit_kernels_per_call']:.0f}" if "commit_kernels_per_call" in r else "–"
-            lines.append(f"| {r['label']} | {r['variant']} | {r['commit_ms']:.2f} | {r['plain_ms']:.2f} | "
-                         f"{r['commit_over_plain']:.2f} | {r['verify_ms_estimate']:.2f} | {r['commit_compile_s']:.1f} | "
-                         f"{kernels} | {busy} |")
-        lines += ["", f"- Floor (bandwidth/compute): {floor:.2f} ms; launch-bound floor "
-                  f"({work['dependent_steps']} steps × {best_step:.3f} ms, the fastest plain step): "
-                  f"{launch_floor:.2f} ms. Best a3_jax `commit` ({best['label']}, {best['variant']}): "
-                  f"{best['commit_ms']:.2f} ms = {best['commit_ms'] / floor:.1f}× the floor, "
-                  f"{best['commit_ms'] / launch_floor:.2f}× the launch-bound floor, "
-                  f"{best['commit_over_plain']:.2f}× its plain sample."]
         torch_row = torch_rows.get(horizon, {})
+        lines += [f"## H = {horizon}", ""]
+        best = None
+        if at_h:
+            best_step = min(r["plain_ms"] / r["num_steps"] for r in at_h)
+            work = {key[5:]: value for key, value in at_h[0].items() if key.startswith("work_")}
+            floor = floor_ms(work, card, at_h[0]["num_steps"], at_h[0]["verify_steps"])
+            launch_floor = work["dependent_steps"] * best_step
+            best = min(at_h, key=lambda r: r["commit_ms"])
+            lines += [f"NFE {work['nfe']}, {work['dependent_steps']} dependent steps, "
+                      f"{work['nfe'] * work['chunk_flops'] / 1e9:.0f} GFLOP a decision.", "",
+                      "| XLA flags | loops | commit ms | plain ms | commit / plain | verify ms | compile s "
+                      "| kernels / decision | device busy |", "|---|---|---|---|---|---|---|---|---|"]
+            for r in at_h:
+                busy = (f"{r['commit_device_busy_ms'] / r['commit_ms']:.0%}" if "commit_device_busy_ms" in r else "–")
+                kernels = f"{r['commit_kernels_per_call']:.0f}" if "commit_kernels_per_call" in r else "–"
+                lines.append(f"| {r['label']} | {r['variant']} | {r['commit_ms']:.2f} | {r['plain_ms']:.2f} | "
+                             f"{r['commit_over_plain']:.2f} | {r['verify_ms_estimate']:.2f} | "
+                             f"{r['commit_compile_s']:.1f} | {kernels} | {busy} |")
+            lines += ["", f"- Floor (bandwidth/compute): {floor:.2f} ms; launch-bound floor "
+                      f"({work['dependent_steps']} steps × {best_step:.3f} ms, the fastest plain step): "
+                      f"{launch_floor:.2f} ms. Best a3_jax `commit` ({best['label']}, {best['variant']}): "
+                      f"{best['commit_ms']:.2f} ms = {best['commit_ms'] / floor:.1f}× the floor, "
+                      f"{best['commit_ms'] / launch_floor:.2f}× the launch-bound floor, "
+                      f"{best['commit_over_plain']:.2f}× its plain sample."]
         timed = {m: torch_row[m + "_ms"] for m in TORCH_MODES if m + "_ms" in torch_row}
         if timed:
             peer = min(timed, key=timed.get)
-            lines.append("- PyTorch peer (same weights and decision, `torch_reference.py`): " + ", ".join(
-                f"{m[6:]} {v:.2f} ms" for m, v in timed.items()) + f"; a3_jax is "
-                f"{timed.get('torch_eager', float('nan')) / best['commit_ms']:.1f}× faster than eager and "
-                f"{timed[peer] / best['commit_ms']:.2f}× faster than the best PyTorch variant ({peer[6:]}); "
-                f"the peer run's own a3_jax default `commit`: {torch_row['jax_commit_ms']:.2f} ms.")
-        if "commit_top_kernels_ms" in best:
+            ours = torch_row["jax_commit_ms"]
+            line = ("- PyTorch peer (same weights and decision, `torch_reference.py`, its own process): "
+                    + ", ".join(f"{m[6:]} {v:.2f} ms" for m, v in timed.items())
+                    + f"; in that run a3_jax's default `commit` took {ours:.2f} ms: "
+                    f"{timed.get('torch_eager', float('nan')) / ours:.1f}× faster than eager, "
+                    f"{timed[peer] / ours:.2f}× the speed of the best PyTorch variant ({peer[6:]})")
+            if best:
+                line += (f"; the best variant above ({best['variant']}, {best['commit_ms']:.2f} ms, another "
+                         f"process) would be {timed[peer] / best['commit_ms']:.2f}×")
+            lines.append(line + ".")
+        if best and "commit_top_kernels_ms" in best:
             lines.append("- Where the best variant's device time goes (ms a decision): " + ", ".join(
                 f"`{name[:48]}` {ms:.3f}" for name, ms in best["commit_top_kernels_ms"].items()) + ".")
         lines.append("")
@@ -275,7 +283,7 @@ def main() -> None:
     a3_jax.set_cpu_flags()  # before JAX creates its CPU backend
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("command", choices=("measure", "report"))
-    parser.add_argument("--out", default="benchmarks/results/perf_gpu.json")
+    parser.add_argument("--out", default="benchmarks/results/perf.json")
     parser.add_argument("--label", default="default", help="names this process's XLA flag set in the rows")
     parser.add_argument("--merge", action="store_true", help="add to --out (other labels kept)")
     parser.add_argument("--preset", default=None, help="model preset (default: large on GPU, small on CPU)")

@@ -586,10 +586,17 @@ RANDOM_CONFIG = A3Config(delta_scale=3.5)
 is the floor 1; δ = 3.5σ spreads them over 1 … H, so that equal horizons mean something."""
 
 
-def run_check(preset: str, horizons: list[int], count: int, device: str = "cpu") -> list[dict]:
+def run_check(preset: str, horizons: list[int], count: int) -> list[dict]:
     """`compare` and `velocity_error` on a random-weight float32 model of `preset` per H, and on
     the bundled `push` policy (its own H, A³'s defaults) with its calibrated mode scale and action
-    scale."""
+    scale. a3_jax runs at full float32 matmul precision ("highest"): on a GPU its default multiplies
+    float32 in TF32, PyTorch's does not (the H200 check of 2026-12-24 at the default: |Δv| 1e-2
+    instead of 1e-5, 59 of 60 decisions equal; not yet rerun there at "highest")."""
+    with jax.default_matmul_precision("highest"):
+        return _check(preset, horizons, count)
+
+
+def _check(preset: str, horizons: list[int], count: int) -> list[dict]:
     results = []
     for h in horizons:
         cfg, policy, params = random_model(preset, h)

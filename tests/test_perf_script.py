@@ -53,4 +53,10 @@ def test_report_states_the_ratios(perf):
     # Floor 2.0 ms (see the test above); launch-bound floor 15 steps × 0.2 ms = 3.0 ms.
     assert "Best a3_jax `commit` (default, unroll_depth): 4.00 ms = 2.0× the floor, 1.33× the " \
            "launch-bound floor, 2.00× its plain sample" in text
-    assert "a3_jax is 5.0× faster than eager and 1.25× faster than the best PyTorch variant (cudagraph)" in text
+    # The peer's own run (jax_commit 8.0 ms): eager 20 / 8 = 2.5×, cudagraph 5 / 8 = 0.62×; the best
+    # variant of the perf run (4.0 ms) against the peer's best: 5 / 4 = 1.25×.
+    assert "a3_jax's default `commit` took 8.00 ms: 2.5× faster than eager, 0.62× the speed of the best " \
+           "PyTorch variant (cudagraph); the best variant above (unroll_depth, 4.00 ms, another process) " \
+           "would be 1.25×" in text
+    only_torch = perf.report(result, {"rows": [*torch_result["rows"], {**torch_result["rows"][0], "horizon": 50}]})
+    assert "## H = 50" in only_torch  # a horizon the peer timed alone still gets its line
