@@ -225,8 +225,13 @@ perf)
   tail -n 20 "$WORK"/logs/perf_*.log ;;
 torch)
   # The PyTorch peer (needs torch on the machine), then the report joining it to the perf phase's file.
-  timeout "$(left $((END - 20)))" python3 benchmarks/torch_reference.py time --preset large --horizons ${PERF_HORIZONS:-10,20,50} \
-    --check-count 20 --out "$WORK/perf_torch_gpu" > "$WORK/logs/perf_torch.log" 2>&1
+  # TORCH_SCOPE=decision TORCH_MODES=… compiles the whole decision too (its inductor build had not
+  # finished H = 10 after five minutes on an H200); the check runs apart (CHECK=0 skips it).
+  [ "${CHECK:-1}" = 1 ] && timeout "$(left $((END - 300)))" python3 benchmarks/torch_reference.py check \
+    --check-count 20 > "$WORK/logs/perf_torch_check.log" 2>&1
+  timeout "$(left $((END - 20)))" python3 benchmarks/torch_reference.py time --preset large --horizons ${PERF_HORIZONS:-10,50,20} \
+    --check-count 0 --compile-scope "${TORCH_SCOPE:-velocity}" --modes "${TORCH_MODES:-torch_eager,torch_compile,torch_cudagraph}" \
+    --out "$WORK/perf_torch_gpu" > "$WORK/logs/perf_torch.log" 2>&1
   [ -f "$WORK/perf.json" ] && python3 benchmarks/perf.py report --out "$WORK/perf.json" \
     --torch "$WORK/perf_torch_gpu.json" > /dev/null
   tail -n 20 "$WORK/logs/perf_torch.log" ;;

@@ -268,6 +268,10 @@ def report(result: dict, torch_result: dict | None) -> str:
                     + f"; in that run a3_jax's default `commit` took {ours:.2f} ms: "
                     f"{timed.get('torch_eager', float('nan')) / ours:.1f}× faster than eager, "
                     f"{timed[peer] / ours:.2f}× the speed of the best PyTorch variant ({peer[6:]})")
+            if "jax_commit_unroll_depth_ms" in torch_row:
+                straight = torch_row["jax_commit_unroll_depth_ms"]
+                line += (f"; with straight-line blocks {straight:.2f} ms, {timed[peer] / straight:.2f}× the "
+                         "best PyTorch variant")
             if best:
                 line += (f"; the best variant above ({best['variant']}, {best['commit_ms']:.2f} ms, another "
                          f"process) would be {timed[peer] / best['commit_ms']:.2f}×")

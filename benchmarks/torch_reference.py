@@ -17,6 +17,7 @@ PyTorch is a benchmark dependency only (`pip install torch==2.13.0`), never one 
 """
 
 import argparse
+import dataclasses
 import json
 import os
 import math
@@ -452,13 +453,14 @@ def median_ms(call: Callable[[int], Any], repeats: int, sync: Callable[[], None]
 
 
 def torch_modes(model: TorchActionExpert, config: A3Config, scale: float | None, device: str,
-                compile_mode: str, compile_scope: str) -> dict[str, Callable]:
-    """The timed PyTorch variants, each `(state, task) -> outputs` drawing its noises with torch.randn:
-    eager; `torch.compile` of the whole decision (`compile_scope="decision"`) or of the velocity
-    alone, the loops and stages left eager (`"velocity"`: inductor's C++ build of the whole
-    unrolled decision takes tens of minutes on a small CPU); on CUDA also the eager decision
-    captured whole in a CUDA graph and the decision under `torch.compile(mode="reduce-overhead")`
-    (inductor with CUDA graphs)."""
+                compile_mode: str, compile_scope: str) -> dict[str, Callable[[], Callable]]:
+    """The timed PyTorch variants by name, each a builder (called inside the timing, so a variant
+    that fails to build fails alone) of `(state, task) -> outputs` drawing its noises with
+    torch.randn: eager; `torch.compile` of the whole decision (`compile_scope="decision"`) or of the
+    velocity alone, the loops and stages left eager (`"velocity"`: inductor's build of the whole
+    unrolled decision takes tens of minutes on a small CPU and had not finished H = 10 after five on
+    an H200's 16 cores); on CUDA also the eager decision captured whole in a CUDA graph and the
+    decision under `torch.compile(mode="reduce-overhead")` (inductor with CUDA graphs)."""
     cfg = model.cfg
     h, a, k = cfg.horizon, cfg.action_dim, config.num_samples
 
@@ -474,10 +476,10 @@ def torch_modes(model: TorchActionExpert, config: A3Config, scale: float | None,
     else:
         compiled = with_noise(make_decision(model, config, scale, torch.compile(
             model.velocity, mode=compile_mode, fullgraph=True)))
-    modes = {"torch_eager": eager, "torch_compile": compiled}
+    modes = {"torch_eager": lambda: eager, "torch_compile": lambda: compiled}
     if device == "cuda":
-        modes["torch_cudagraph"] = _cuda_graph(eager, cfg, device)
-        modes["torch_compile_cudagraph"] = torch.compile(eager, mode="reduce-overhead", fullgraph=True)
+        modes["torch_cudagraph"] = lambda: _cuda_graph(eager, cfg, device)
+        modes["torch_compile_cudagraph"] = lambda: torch.compile(eager, mode="reduce-overhead", fullgraph=True)
     return modes
 
 
@@ -505,8 +507,11 @@ def _cuda_graph(fn: Callable, cfg: ModelConfig, device: str) -> Callable:
 
 
 def time_horizon(preset: str, horizon: int, config: A3Config, repeats: int, device: str,
-                 compile_mode: str, compile_scope: str, action_dim: int = 7, obs_dim: int = 32) -> dict:
-    """One row: median ms of a3_jax's `commit` and plain sample and of each PyTorch mode, at H."""
+                 compile_mode: str, compile_scope: str, modes: tuple[str, ...] | None = None,
+                 on_update: Callable[[dict], None] | None = None, action_dim: int = 7, obs_dim: int = 32) -> dict:
+    """One row: median ms of a3_jax's `commit` and plain sample and of each PyTorch mode (`modes`,
+    default every one the device has), at H; `on_update(row)` after each, so a run cut short keeps
+    what it measured."""
     cfg = models.preset(preset, horizon=horizon, action_dim=action_dim, obs_dim=obs_dim, num_tasks=1)
     policy, params = models.make_policy(cfg), models.init_params(cfg, jax.random.key(0))
     count = repeats + 3
@@ -521,20 +526,27 @@ def time_horizon(preset: str, horizon: int, config: A3Config, repeats: int, devi
         return a3_jax.normalization(policy, params).denormalize(chunk)
 
     plain_jax = jax.jit(plain)
+    straight = models.make_policy(dataclasses.replace(cfg, unroll_depth=True))  # same parameters
+    straight_jax = jax.jit(lambda o, kk: a3_jax.commit(params, o, kk, policy=straight, config=config))
     row = {"horizon": horizon, "preset": preset, "dtype": cfg.dtype, "parameters": models.num_parameters(params),
            "nfe": config.nfe(horizon)}
-    for name, fn in (("jax_plain", plain_jax), ("jax_commit", decide_jax)):
+    for name, fn in zip(JAX_MODES, (plain_jax, decide_jax, straight_jax)):
         out = [None]
         row[f"{name}_ms"] = median_ms(lambda i: out.__setitem__(0, fn(observations[i], keys[i])), repeats,
                                       lambda: jax.block_until_ready(out[0]))
+    if on_update:
+        on_update(row)
     model = torch_model(cfg, params, device)
     states = [_torch_obs(o, device) for o in observations]
     sync = torch.cuda.synchronize if device == "cuda" else (lambda: None)
     with torch.inference_mode():
-        for name, fn in torch_modes(model, config, mode_scale(policy, config), device, compile_mode,
-                                    compile_scope).items():
+        for name, build in torch_modes(model, config, mode_scale(policy, config), device, compile_mode,
+                                       compile_scope).items():
+            if modes is not None and name not in modes:
+                continue
             try:  # one mode failing to build (a compiler error, say) is recorded; the others still run
                 start = time.perf_counter()
+                fn = build()
                 fn(*states[0])
                 sync()
                 row[f"{name}_first_call_s"] = time.perf_counter() - start
@@ -542,10 +554,16 @@ def time_horizon(preset: str, horizon: int, config: A3Config, repeats: int, devi
             except Exception as error:
                 row[f"{name}_error"] = f"{type(error).__name__}: {error}"[:500]
                 print(f"H={horizon} {name} failed: {row[f'{name}_error']}", flush=True)
+            if on_update:
+                on_update(row)
     return row
 
 
-MODES = ("jax_plain", "jax_commit", "torch_eager", "torch_compile", "torch_cudagraph", "torch_compile_cudagraph")
+JAX_MODES = ("jax_plain", "jax_commit", "jax_commit_unroll_depth")
+"""a3_jax's timed programs: the plain sample, `commit`, and `commit` with straight-line blocks
+(`ModelConfig.unroll_depth`, the fastest variant of `benchmarks/perf.py` on an H200)."""
+TORCH_MODES = ("torch_eager", "torch_compile", "torch_cudagraph", "torch_compile_cudagraph")
+MODES = JAX_MODES + TORCH_MODES
 
 
 def markdown(result: dict) -> str:
@@ -560,14 +578,15 @@ def markdown(result: dict) -> str:
              f"{meta['load_after']} after; torch threads {meta['torch_threads']}.", ""]
     if meta["torch_device"] != "cuda":
         lines += ["CUDA graphs: not measured (no GPU on this machine).", ""]
-    lines += ["| H | NFE | " + " | ".join(MODES) + " | commit / torch best |",
-              "|---|---|" + "---|" * (len(MODES) + 1)]
+    lines += ["| H | NFE | " + " | ".join(MODES) + " | torch best / commit | torch best / best a3_jax |",
+              "|---|---|" + "---|" * (len(MODES) + 2)]
     for row in result["rows"]:
         cells = [f"{row[m + '_ms']:.2f}" if m + "_ms" in row else "failed" if m + "_error" in row else "–"
                  for m in MODES]
-        best = min((row[m + "_ms"] for m in MODES[2:] if m + "_ms" in row), default=None)
-        ratio = f"{row['jax_commit_ms'] / best:.2f}" if best else "–"
-        lines.append(f"| {row['horizon']} | {row['nfe']} | " + " | ".join(cells) + f" | {ratio} |")
+        best = min((row[m + "_ms"] for m in TORCH_MODES if m + "_ms" in row), default=None)
+        ours = min(row[m + "_ms"] for m in JAX_MODES[1:] if m + "_ms" in row)
+        ratios = [f"{best / row['jax_commit_ms']:.2f}" if best else "–", f"{best / ours:.2f}" if best else "–"]
+        lines.append(f"| {row['horizon']} | {row['nfe']} | " + " | ".join(cells + ratios) + " |")
     failures = [f"H={row['horizon']} {m}: {row[m + '_error']}" for row in result["rows"] for m in MODES
                 if m + "_error" in row]
     if failures:
@@ -629,7 +648,13 @@ def main() -> None:
     parser.add_argument("--compile-mode", default="default", help="torch.compile mode of the timed decision")
     parser.add_argument("--compile-scope", choices=("decision", "velocity"), default=None,
                         help="what torch.compile compiles (default: decision on GPU, velocity on CPU)")
+    parser.add_argument("--modes", default=None,
+                        help=f"comma-separated PyTorch modes to time, of {', '.join(TORCH_MODES)} (default: all "
+                             "the device has)")
     args = parser.parse_args()
+    modes = tuple(args.modes.split(",")) if args.modes else None
+    if modes and set(modes) - set(TORCH_MODES):
+        parser.error(f"unknown modes {sorted(set(modes) - set(TORCH_MODES))}; choose from {', '.join(TORCH_MODES)}")
     torch.set_num_threads(args.threads)
     device = "cuda" if torch.cuda.is_available() else "cpu"
     check_horizons = [int(h) for h in args.check_horizons.split(",") if h]
@@ -647,17 +672,20 @@ def main() -> None:
                           verify_steps=config.verify_steps, repeats=args.repeats, torch=torch.__version__,
                           torch_device=device, torch_device_name=device_name(device),
                           torch_threads=torch.get_num_threads(), compile_mode=args.compile_mode,
-                          compile_scope=scope,
+                          compile_scope=scope, modes=list(modes) if modes else None,
                           load_before=[round(x, 2) for x in os.getloadavg()])
         result = {"meta": meta, "check": check, "rows": []}
-        for h in (int(h) for h in args.horizons.split(",")):
-            row = time_horizon(preset, h, config, args.repeats, device, args.compile_mode, scope)
-            result["rows"].append(row)
-            print(" ".join(f"{k}={v:.2f}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()),
-                  flush=True)
+
+        def update(row: dict) -> None:  # the row in progress replaces its earlier state in the file
+            result["rows"] = [r for r in result["rows"] if r["horizon"] != row["horizon"]] + [row]
             meta["load_after"] = [round(x, 2) for x in os.getloadavg()]
             if args.out:
                 _write(args.out, result)
+
+        for h in (int(h) for h in args.horizons.split(",")):
+            row = time_horizon(preset, h, config, args.repeats, device, args.compile_mode, scope, modes, update)
+            print(" ".join(f"{k}={v:.2f}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()),
+                  flush=True)
     elif args.out:
         _write(args.out, result)
     bad = [c for c in check if c["same_horizon"] < c["decisions"] or c["same_draft"] < c["decisions"]]

@@ -82,7 +82,16 @@ def test_decision_compiles_whole(ref, tiny):
     (the GPU timing compiles the decision whole; a data-dependent op there would raise)."""
     cfg, policy, params, model = tiny
     modes = ref.torch_modes(model, CONFIG, None, "cpu", "default", "velocity")
-    captured = torch.compile(modes["torch_eager"], backend="eager", fullgraph=True)
+    captured = torch.compile(modes["torch_eager"](), backend="eager", fullgraph=True)
     with torch.inference_mode():
         actions, horizon = captured(*ref._torch_obs(ref.random_observations(cfg, 1, 2)[0]))[:2]
     assert actions.shape == (cfg.horizon, cfg.action_dim) and 1 <= int(horizon) <= cfg.horizon
+
+
+def test_timing_runs_the_chosen_modes_and_reports_each_as_it_goes(ref):
+    seen = []
+    row = ref.time_horizon("tiny", 4, A3Config(), 2, "cpu", "default", "velocity", modes=("torch_eager",),
+                           on_update=lambda r: seen.append(sorted(r)))
+    assert row["torch_eager_ms"] > 0 and row["jax_commit_ms"] > 0 and row["jax_commit_unroll_depth_ms"] > 0
+    assert not any(key.startswith("torch_compile") for key in row)
+    assert len(seen) == 2 and "torch_eager_ms" not in seen[0] and "torch_eager_ms" in seen[1]
