@@ -50,7 +50,7 @@ def bundled(name: str, dtype: str | None) -> tuple:
     """(policy, params, ModelConfig) of the bundled policy `name`, computing in `dtype` if given."""
     policy, params = models.load(name)
     if dtype is not None:
-        policy = models.with_dtype(policy, dtype)
+        policy = models.with_compute(policy, dtype=dtype)
     return policy, params, policy.module.config
 
 

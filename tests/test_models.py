@@ -165,6 +165,26 @@ def test_unrolled_depth_is_the_same_function_of_the_same_weights(policy, params)
         dataclasses.replace(CONFIG, unroll_depth=1).validate()
 
 
+def test_with_compute_changes_the_computation_not_the_policy(policy, params):
+    """`with_compute` keeps the weights and everything a decision reads beside them: straight-line
+    blocks give the same velocities, bfloat16 close ones; None keeps a setting; other policies and
+    unknown dtypes are refused by name."""
+    straight = models.with_compute(policy, unroll_depth=True)
+    half = models.with_compute(straight, dtype="bfloat16")
+    assert straight.module.config.unroll_depth and half.module.config.unroll_depth
+    assert half.module.config.dtype == "bfloat16" and straight.module.config.dtype == CONFIG.dtype
+    assert (half.default_horizon, half.mode_scale) == (policy.default_horizon, policy.mode_scale)
+    x = x_t(3)
+    expected = policy.velocity(params, policy.encode(params, obs()), x, 0.6)
+    np.testing.assert_allclose(straight.velocity(params, straight.encode(params, obs()), x, 0.6), expected,
+                               rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(half.velocity(params, half.encode(params, obs()), x, 0.6), expected, rtol=0.1, atol=0.1)
+    with pytest.raises(ValueError, match="dtype"):
+        models.with_compute(policy, dtype="float8")
+    with pytest.raises(ValueError, match="reference action expert"):
+        models.with_compute(object(), unroll_depth=True)
+
+
 def test_bundled_multi_task_policy_declares_padding():
     """`multi` reads pick_place's 24 and peg_insert's 26 entries as its 30; a task policy pads nothing."""
     assert models.load("multi")[0].module.config.pad_obs

@@ -8,7 +8,7 @@ moves no more decisions than the noise does changes nothing that more episodes o
 would not change too.
 
 A variant is `SPEC[@DTYPE]`: an A³ spec of the strategy grammar (`a3:verify_steps=2`), optionally
-computed in another dtype (`models.with_dtype`; `a3@bfloat16`: every network evaluation of the
+computed in another dtype (`models.with_compute`; `a3@bfloat16`: every network evaluation of the
 decision in bf16, parameters as stored). `agreement` is pure NumPy over the horizons.
 """
 
@@ -41,11 +41,11 @@ def parse_variant(name: str, policy: FlowPolicy):
     """The A³ strategy of the variant `SPEC[@DTYPE]` on `policy` (recomputed in DTYPE if given).
 
     Raises:
-      ValueError: SPEC is not an A³ spec, or `models.with_dtype` refuses DTYPE or the policy.
+      ValueError: SPEC is not an A³ spec, or `models.with_compute` refuses DTYPE or the policy.
     """
     spec, _, dtype = name.partition("@")
     if dtype:
-        policy = models.with_dtype(policy, dtype)
+        policy = models.with_compute(policy, dtype=dtype)
     strategy = strategies.parse(spec, policy)
     if not hasattr(strategy, "config"):
         raise ValueError(f"{spec!r} is not an A³ strategy")
