@@ -208,15 +208,16 @@ perturbed)
   python3 benchmarks/baselines.py --out "$WORK/perturbed" --perturb "none,${PERTURBS// /,}" --specs "$specs" > /dev/null
   ls "$WORK/perturbed" | wc -l ;;
 perf)
-  # a3_jax's compile variants under XLA's default flags (H = 10 every variant, then H = 20, 50 three
-  # of them), then with command buffers that capture the loops too (CUDA graphs through XLA; H = 10),
-  # one process per flag set; each step gets its share of the time (rows are written as measured).
+  # a3_jax's compile variants under XLA's default flags (H = 10, then H = 20, 50 the two that matter),
+  # then with command buffers that capture the loops too (CUDA graphs through XLA; H = 10), one
+  # process per flag set; each step gets its share of the time (rows are written as measured).
+  # unroll_both is left out: on an H200 its HLO passed XLA's 2 GB protobuf limit and never compiled.
   T=$((END - SECONDS))
-  timeout "$(left $((END - T * 45 / 100)))" python3 benchmarks/perf.py measure --label default --merge --horizons 10 \
-    --out "$WORK/perf.json" > "$WORK/logs/perf_default.log" 2>&1
+  timeout "$(left $((END - T * 60 / 100)))" python3 benchmarks/perf.py measure --label default --merge --horizons 10 \
+    --variants scan,unroll_euler,unroll_depth --out "$WORK/perf.json" > "$WORK/logs/perf_default.log" 2>&1
   pack
-  timeout "$(left $((END - T * 20 / 100)))" python3 benchmarks/perf.py measure --label default --merge --horizons 20,50 \
-    --variants scan,unroll_depth,unroll_both --out "$WORK/perf.json" >> "$WORK/logs/perf_default.log" 2>&1
+  timeout "$(left $((END - T * 25 / 100)))" python3 benchmarks/perf.py measure --label default --merge --horizons 20,50 \
+    --variants scan,unroll_depth --out "$WORK/perf.json" >> "$WORK/logs/perf_default.log" 2>&1
   pack
   XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" timeout "$(left $((END - 10)))" \
     python3 benchmarks/perf.py measure --label graphs --merge --variants scan,unroll_depth --horizons 10 \
