@@ -214,9 +214,6 @@ def run_measure(args) -> None:
             out.write_text(json.dumps(result, indent=1))
 
 
-TORCH_MODES = ("torch_eager", "torch_compile", "torch_cudagraph", "torch_compile_cudagraph")
-
-
 def report(result: dict, torch_result: dict | None) -> str:
     """The markdown report: per H, every (label, variant) row, the PyTorch peer, the floors, ratios."""
     meta, rows = result["meta"], result["rows"]
@@ -259,7 +256,8 @@ def report(result: dict, torch_result: dict | None) -> str:
                       f"{best['commit_ms']:.2f} ms = {best['commit_ms'] / floor:.1f}× the floor, "
                       f"{best['commit_ms'] / launch_floor:.2f}× the launch-bound floor, "
                       f"{best['commit_over_plain']:.2f}× its plain sample."]
-        timed = {m: torch_row[m + "_ms"] for m in TORCH_MODES if m + "_ms" in torch_row}
+        timed = {key[:-3]: value for key, value in torch_row.items()  # the PyTorch modes the peer timed
+                 if key.startswith("torch_") and key.endswith("_ms")}
         if timed:
             peer = min(timed, key=timed.get)
             ours = torch_row["jax_commit_ms"]

@@ -35,16 +35,13 @@ def load() -> float:
     return os.getloadavg()[0]
 
 
-PLATFORM = "cpu"
-"""The JAX platform the timed commands run on (`--platform`)."""
-
-
 def environment(source: Path, **extra: str) -> dict:
     """The timed command's environment: `source` first on the path (the rest of PYTHONPATH kept, e.g.
-    carried wheels), JAX on `PLATFORM`, no inherited XLA flags or cache directory."""
+    carried wheels), JAX on the platform `main` set (`--platform`), no inherited XLA flags or cache
+    directory."""
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_COMPILATION_CACHE_DIR")}
     path = os.pathsep.join(p for p in (str(source), os.environ.get("PYTHONPATH", "")) if p)
-    return {**env, "PYTHONPATH": path, "JAX_PLATFORMS": PLATFORM, **extra}
+    return {**env, "PYTHONPATH": path, **extra}
 
 
 def has_cache_flag(source: Path) -> bool:
@@ -136,8 +133,7 @@ def main() -> None:
     parser.add_argument("--platform", default="cpu", help="JAX_PLATFORMS of the timed commands (cuda on a GPU)")
     parser.add_argument("--out", default="benchmarks/results/startup_cpu.json")
     args = parser.parse_args()
-    global PLATFORM
-    PLATFORM = args.platform
+    os.environ["JAX_PLATFORMS"] = args.platform  # the timed commands' and this process's own
     rows = []
     with tempfile.TemporaryDirectory(prefix="a3_startup_out_") as out_dir:
         argv = [*args.eval.split(), "--out", out_dir] if args.eval else []

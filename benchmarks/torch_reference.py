@@ -17,7 +17,6 @@ PyTorch is a benchmark dependency only (`pip install torch==2.13.0`), never one 
 """
 
 import argparse
-import dataclasses
 import json
 import os
 import math
@@ -526,7 +525,7 @@ def time_horizon(preset: str, horizon: int, config: A3Config, repeats: int, devi
         return a3_jax.normalization(policy, params).denormalize(chunk)
 
     plain_jax = jax.jit(plain)
-    straight = models.make_policy(dataclasses.replace(cfg, unroll_depth=True))  # same parameters
+    straight = models.with_compute(policy, unroll_depth=True)  # same parameters
     straight_jax = jax.jit(lambda o, kk: a3_jax.commit(params, o, kk, policy=straight, config=config))
     row = {"horizon": horizon, "preset": preset, "dtype": cfg.dtype, "parameters": models.num_parameters(params),
            "nfe": config.nfe(horizon)}
