@@ -45,9 +45,11 @@ from a3_jax.models import cost
 from a3_jax.provenance import provenance
 from a3_jax.sample import sample_chunks
 
-VARIANTS = {"scan": (False, False), "unroll_euler": (True, False), "unroll_depth": (False, True),
-            "unroll_both": (True, True)}
-"""Compile variants: name → (A3Config.unroll: the Euler loops, ModelConfig.unroll_depth)."""
+VARIANTS = {"scan": (False, False, False), "unroll_euler": (True, False, False),
+            "unroll_depth": (False, True, False), "unroll_both": (True, True, False),
+            "cast": (False, False, True), "unroll_depth_cast": (False, True, True)}
+"""Compile variants: name → (A3Config.unroll: the Euler loops, ModelConfig.unroll_depth, the weights
+stored in the computation dtype by `models.compute_params`)."""
 
 
 def median_ms(fn, args_for, repeats: int, warmup: int = 3) -> float:
@@ -144,10 +146,12 @@ def floor_ms(work: dict, rates: dict, num_steps: int, verify_steps: int) -> floa
 
 def measure_variant(preset: str, horizon: int, k: int, variant: str, repeats: int, profile: bool) -> dict:
     """One row: compile, cost, latency and profile of `commit` and the plain sample for one variant."""
-    unroll_euler, unroll_depth = VARIANTS[variant]
+    unroll_euler, unroll_depth, cast = VARIANTS[variant]
     config = models.preset(preset, horizon=horizon, action_dim=7, obs_dim=32, num_tasks=1,
                            unroll_depth=unroll_depth)
     policy, params = models.make_policy(config), models.init_params(config, jax.random.key(0))
+    if cast:
+        params = models.compute_params(policy, params)
     a3 = A3Config(num_samples=k, unroll=unroll_euler)
     keys = jax.random.split(jax.random.key(1), repeats + 8)
     observations = [models.make_obs(jax.random.normal(kk, (config.obs_dim,))) for kk in keys]
@@ -162,7 +166,8 @@ def measure_variant(preset: str, horizon: int, k: int, variant: str, repeats: in
 
     programs = {"commit": lambda o, kk: commit(params, o, kk, policy=policy, config=a3), "plain": plain,
                 "k_samples": lambda o, kk: samples(o, kk, k)}
-    row = {"variant": variant, "unroll_euler": unroll_euler, "unroll_depth": unroll_depth, "preset": preset,
+    row = {"variant": variant, "unroll_euler": unroll_euler, "unroll_depth": unroll_depth,
+           "cast_weights": cast, "preset": preset,
            "dtype": config.dtype, "horizon": horizon, "num_samples": k, "num_steps": a3.num_steps,
            "verify_steps": a3.verify_steps, "repeats": repeats, "parameters": models.num_parameters(params),
            **{f"work_{key}": value for key, value in workload(config, a3).items()}}
@@ -266,10 +271,10 @@ def report(result: dict, torch_result: dict | None) -> str:
                     + f"; in that run a3_jax's default `commit` took {ours:.2f} ms: "
                     f"{timed.get('torch_eager', float('nan')) / ours:.1f}× faster than eager, "
                     f"{timed[peer] / ours:.2f}× the speed of the best PyTorch variant ({peer[6:]})")
-            if "jax_commit_unroll_depth_ms" in torch_row:
-                straight = torch_row["jax_commit_unroll_depth_ms"]
-                line += (f"; with straight-line blocks {straight:.2f} ms, {timed[peer] / straight:.2f}× the "
-                         "best PyTorch variant")
+            if "jax_commit_tuned_ms" in torch_row:
+                straight = torch_row["jax_commit_tuned_ms"]
+                line += (f"; tuned (straight-line blocks, bfloat16 weights) {straight:.2f} ms, "
+                         f"{timed[peer] / straight:.2f}× the best PyTorch variant")
             if best:
                 line += (f"; the best variant above ({best['variant']}, {best['commit_ms']:.2f} ms, another "
                          f"process) would be {timed[peer] / best['commit_ms']:.2f}×")

@@ -525,8 +525,9 @@ def time_horizon(preset: str, horizon: int, config: A3Config, repeats: int, devi
         return a3_jax.normalization(policy, params).denormalize(chunk)
 
     plain_jax = jax.jit(plain)
-    straight = models.with_compute(policy, unroll_depth=True)  # same parameters
-    straight_jax = jax.jit(lambda o, kk: a3_jax.commit(params, o, kk, policy=straight, config=config))
+    straight = models.with_compute(policy, unroll_depth=True)  # same weights, bfloat16-stored below
+    cast = models.compute_params(straight, params)
+    straight_jax = jax.jit(lambda o, kk: a3_jax.commit(cast, o, kk, policy=straight, config=config))
     row = {"horizon": horizon, "preset": preset, "dtype": cfg.dtype, "parameters": models.num_parameters(params),
            "nfe": config.nfe(horizon)}
     for name, fn in zip(JAX_MODES, (plain_jax, decide_jax, straight_jax)):
@@ -558,9 +559,10 @@ def time_horizon(preset: str, horizon: int, config: A3Config, repeats: int, devi
     return row
 
 
-JAX_MODES = ("jax_plain", "jax_commit", "jax_commit_unroll_depth")
-"""a3_jax's timed programs: the plain sample, `commit`, and `commit` with straight-line blocks
-(`ModelConfig.unroll_depth`, the fastest variant of `benchmarks/perf.py` on an H200)."""
+JAX_MODES = ("jax_plain", "jax_commit", "jax_commit_tuned")
+"""a3_jax's timed programs: the plain sample, `commit`, and `commit` tuned for the GPU: straight-line
+blocks (`models.with_compute(policy, unroll_depth=True)`) reading bfloat16-stored weights
+(`models.compute_params`), the fastest variant of `benchmarks/perf.py` on an H200."""
 TORCH_MODES = ("torch_eager", "torch_compile", "torch_cudagraph", "torch_compile_cudagraph")
 MODES = JAX_MODES + TORCH_MODES
 

@@ -7,6 +7,7 @@ import shutil
 
 import chex
 import jax
+import jax.extend
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -183,6 +184,58 @@ def test_with_compute_changes_the_computation_not_the_policy(policy, params):
         models.with_compute(policy, dtype="float8")
     with pytest.raises(ValueError, match="reference action expert"):
         models.with_compute(object(), unroll_depth=True)
+
+
+def _weight_converts(jaxpr, shapes) -> int:
+    """float32 → bfloat16 converts of arrays shaped like a weight in `shapes`, sub-jaxprs included."""
+    count = 0
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name == "convert_element_type":
+            (operand,) = eqn.invars
+            aval = operand.aval
+            count += (aval.dtype == jnp.float32 and eqn.params["new_dtype"] == jnp.bfloat16
+                      and tuple(aval.shape) in shapes)
+        for sub in jax.extend.core.jaxprs_in_params(eqn.params):
+            count += _weight_converts(sub, shapes)
+    return count
+
+
+@pytest.mark.parametrize("extra", [{}, {"horizons": (2, 4)}, {"action_bins": 8}])
+def test_compute_params_gives_the_same_outputs_without_converting_weights(params, extra):
+    """`compute_params` stores the weights a bfloat16 model casts before use in bfloat16: encode,
+    velocity and every capability give the same bits (with the quantised verifier too), and the
+    velocity converts no weight any more; a float32 policy's params come back as they were."""
+    config = dataclasses.replace(CONFIG, dtype="bfloat16", **extra)
+    half = models.make_policy(config)
+    full = models.with_weights(models.init_params(config, jax.random.key(3)),
+                               jax.tree.map(lambda x: x + 0.1, models.init_params(config, jax.random.key(4)).variables["params"]))
+    cast = models.compute_params(half, full)
+    dtypes = {jax.tree_util.keystr(path): leaf.dtype
+              for path, leaf in jax.tree_util.tree_leaves_with_path(cast.variables["params"])}
+    assert dtypes["['blocks']['qkv']['kernel']"] == jnp.bfloat16
+    assert dtypes["['blocks']['modulation']"] == dtypes["['action_out']['kernel']"] == jnp.float32
+    x = x_t(5)
+    for p in (half, half.quantized(4)):
+        ctx_full, ctx_cast = p.encode(full, obs(task=1)), p.encode(cast, obs(task=1))
+        chex.assert_trees_all_equal(ctx_cast, ctx_full)
+        np.testing.assert_array_equal(p.velocity(cast, ctx_cast, x, 0.3), p.velocity(full, ctx_full, x, 0.3))
+        np.testing.assert_array_equal(p.attention(cast, ctx_cast, x, 0.3), p.attention(full, ctx_full, x, 0.3))
+    if config.horizons:
+        chex.assert_trees_all_equal(half.horizon_velocities(cast, ctx_cast, x, 0.3),
+                                    half.horizon_velocities(full, ctx_full, x, 0.3))
+    if config.action_bins:
+        np.testing.assert_array_equal(half.discrete_actions(cast, obs()), half.discrete_actions(full, obs()))
+    blocks = full.variables["params"]["blocks"]
+    shapes = {blocks[name]["kernel"].shape[1:] for name in ("qkv", "out", "mlp_in", "mlp_out")}
+
+    def converts(p):
+        ctx = half.encode(p, obs())
+        return _weight_converts(jax.make_jaxpr(lambda w: half.velocity(w, ctx, x, 0.3))(p).jaxpr, shapes)
+
+    assert converts(full) >= 4 and converts(cast) == 0
+    assert models.compute_params(models.make_policy(CONFIG), params).variables["params"] is params.variables["params"]
+    with pytest.raises(ValueError, match="reference action expert"):
+        models.compute_params(object(), params)
 
 
 def test_bundled_multi_task_policy_declares_padding():

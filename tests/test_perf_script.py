@@ -60,5 +60,5 @@ def test_report_states_the_ratios(perf):
            "would be 1.25×" in text
     only_torch = perf.report(result, {"rows": [*torch_result["rows"], {**torch_result["rows"][0], "horizon": 50}]})
     assert "## H = 50" in only_torch  # a horizon the peer timed alone still gets its line
-    torch_result["rows"][0]["jax_commit_unroll_depth_ms"] = 4.0
-    assert "with straight-line blocks 4.00 ms, 1.25× the best PyTorch variant" in perf.report(result, torch_result)
+    torch_result["rows"][0]["jax_commit_tuned_ms"] = 4.0
+    assert "tuned (straight-line blocks, bfloat16 weights) 4.00 ms, 1.25× the best PyTorch variant" in perf.report(result, torch_result)

@@ -92,6 +92,6 @@ def test_timing_runs_the_chosen_modes_and_reports_each_as_it_goes(ref):
     seen = []
     row = ref.time_horizon("tiny", 4, A3Config(), 2, "cpu", "default", "velocity", modes=("torch_eager",),
                            on_update=lambda r: seen.append(sorted(r)))
-    assert row["torch_eager_ms"] > 0 and row["jax_commit_ms"] > 0 and row["jax_commit_unroll_depth_ms"] > 0
+    assert row["torch_eager_ms"] > 0 and row["jax_commit_ms"] > 0 and row["jax_commit_tuned_ms"] > 0
     assert not any(key.startswith("torch_compile") for key in row)
     assert len(seen) == 2 and "torch_eager_ms" not in seen[0] and "torch_eager_ms" in seen[1]

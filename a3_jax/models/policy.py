@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from a3_jax.models.config import ModelConfig
-from a3_jax.models.transformer import OBS_STATS, ActionExpert
+from a3_jax.models.transformer import OBS_STATS, ActionExpert, cast_weights
 from a3_jax.policy import FlaxPolicy, Normalization, PolicyParams
 
 Array = jax.Array
@@ -56,6 +56,24 @@ def with_compute(policy: FlaxPolicy, *, dtype: str | None = None, unroll_depth: 
     config = dataclasses.replace(module.config, **changes)
     config.validate()
     return dataclasses.replace(policy, module=module.clone(config=config))
+
+
+def compute_params(policy: FlaxPolicy, params: PolicyParams) -> PolicyParams:
+    """`params` for inference with `policy` (the reference action expert's): the weights the model
+    casts to its computation dtype before use (`transformer.CAST_BEFORE_USE`) stored in that dtype.
+    Same outputs, bit for bit; call it once after loading a bfloat16 policy, outside the jitted loop,
+    and every decision reads half-width weights instead of converting float32 ones at each Euler step
+    (those converts were the largest kernels of the large preset's `commit` on an H200,
+    docs/performance.md). Keep the float32 params for training. Identity for a float32 policy.
+
+    Raises:
+      ValueError: `policy` is not one of the reference action expert.
+    """
+    module = getattr(policy, "module", None)
+    if not isinstance(module, ActionExpert):
+        raise ValueError(f"compute_params needs a FlaxPolicy of the reference action expert (its "
+                         f"ModelConfig), got {type(policy).__name__}")
+    return with_weights(params, cast_weights(module.config, params.variables["params"]))
 
 
 def make_obs(state: Any, task: Any = 0) -> dict:

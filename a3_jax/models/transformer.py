@@ -31,7 +31,7 @@ Everything here works on one example (`obs` of one decision, one chunk `(H, A)`,
 with `jax.vmap`, as the training loss and A³ do.
 """
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import flax.linen as nn
 import jax
@@ -74,6 +74,34 @@ def time_embedding(t: Array, width: int, min_period: float = 4e-3, max_period: f
     period = min_period * (max_period / min_period) ** fraction
     angle = 2.0 * jnp.pi * jnp.asarray(t, jnp.float32) / period
     return jnp.concatenate([jnp.sin(angle), jnp.cos(angle)])
+
+
+CAST_BEFORE_USE = ("state_in", "state_hidden", "state_out", "prefix_kv", "task_embedding", "action_in",
+                   "action_position", "time_in", "time_hidden", "qkv", "out", "mlp_in", "mlp_out",
+                   "discrete_in", "discrete_hidden")
+"""The parameters (by module or parameter name) that `ActionExpert` casts to its computation dtype
+before every use: the linear layers and the embedding computed in that dtype, and the action position
+embedding. The others (the float32 modulation, output and gate layers, the layer norms, the prefix
+position embedding, the modulation tables) are read in float32."""
+
+
+def cast_weights(config: ModelConfig, weights: Any) -> Any:
+    """`weights` (`variables["params"]`) with every `CAST_BEFORE_USE` leaf stored in the computation
+    dtype `config.dtype`, the rest as they are: the model computes exactly the same outputs, but a
+    decision's loops read half-width weights instead of converting the float32 ones at every step
+    (under `nn.scan` over depth XLA cannot hoist those converts out of the loops).
+
+    Identity (the same tree) when `config.dtype` is float32.
+    """
+    dtype = jnp.dtype(config.dtype)
+    if dtype == jnp.float32:
+        return weights
+
+    def cast(path, leaf):
+        names = {getattr(entry, "key", None) for entry in path}
+        return leaf.astype(dtype) if names & set(CAST_BEFORE_USE) else leaf
+
+    return jax.tree_util.tree_map_with_path(cast, weights)
 
 
 def _dot_general(bits: int):
