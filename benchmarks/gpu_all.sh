@@ -20,7 +20,8 @@
 #   perturbed   the fixed grid, A³ and the baselines under each observation perturbation (noise, mask,
 #               stale) and unperturbed on the nominal tasks, 1000 episodes (baselines_P.md per
 #               perturbation, robustness.md side by side).
-#   perf        timed, the device to itself: a3_jax's decision under its compile variants, the card's
+#   perf        timed, the device to itself: a3_jax's decision under its compile variants (with and
+#               without bfloat16-stored weights, command buffers, dynamic-slice fusion), the card's
 #               rates and a kernel profile (benchmarks/perf.py), large preset, H = 10, 20, 50, K = 8.
 #   torch       timed: its PyTorch peer (benchmarks/torch_reference.py: eager, torch.compile, CUDA
 #               graphs; needs torch on the machine), then perf.md joining both.
@@ -214,14 +215,20 @@ perf)
   # unroll_both is left out: on an H200 its HLO passed XLA's 2 GB protobuf limit and never compiled.
   T=$((END - SECONDS))
   timeout "$(left $((END - T * 60 / 100)))" python3 benchmarks/perf.py measure --label default --merge --horizons 10 \
-    --variants scan,unroll_euler,unroll_depth --out "$WORK/perf.json" > "$WORK/logs/perf_default.log" 2>&1
+    --variants scan,unroll_depth,unroll_depth_cast,cast --out "$WORK/perf.json" > "$WORK/logs/perf_default.log" 2>&1
   pack
   timeout "$(left $((END - T * 25 / 100)))" python3 benchmarks/perf.py measure --label default --merge --horizons 20,50 \
-    --variants scan,unroll_depth --out "$WORK/perf.json" >> "$WORK/logs/perf_default.log" 2>&1
+    --variants scan,unroll_depth_cast --out "$WORK/perf.json" >> "$WORK/logs/perf_default.log" 2>&1
   pack
-  XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" timeout "$(left $((END - 10)))" \
-    python3 benchmarks/perf.py measure --label graphs --merge --variants scan,unroll_depth --horizons 10 \
+  XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" timeout "$(left $((END - T * 12 / 100)))" \
+    python3 benchmarks/perf.py measure --label graphs --merge --variants scan,unroll_depth_cast --horizons 10 \
     --out "$WORK/perf.json" > "$WORK/logs/perf_graphs.log" 2>&1
+  pack
+  # Whether XLA's dynamic-slice fusion lets the scanned blocks' gemms read their layer of the stacked
+  # bfloat16 weights in place (the `cast` variant copies each slice: memcpy128, 1.5 ms a decision).
+  XLA_FLAGS="--xla_gpu_enable_dynamic_slice_fusion=true" timeout "$(left $((END - 10)))" \
+    python3 benchmarks/perf.py measure --label slice_fusion --merge --variants cast --horizons 10 \
+    --out "$WORK/perf.json" > "$WORK/logs/perf_slice_fusion.log" 2>&1
   python3 benchmarks/perf.py report --out "$WORK/perf.json" > /dev/null
   tail -n 20 "$WORK"/logs/perf_*.log ;;
 torch)
@@ -275,6 +282,10 @@ determinism_cost)
   pack
   tail -n 8 "$WORK"/logs/cost_*.log ;;
 delay)
+  # The cells already measured (benchmarks/results/delay_gpu/, 13 of 24 on 2026-12-24) start the work
+  # folder, so a fresh machine runs only the missing ones (delay.py skips a finished (task, d)).
+  mkdir -p "$WORK/delay"
+  cp -n benchmarks/results/delay_gpu/*__*.json "$WORK/delay/" 2>/dev/null
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.03
   for task in pick_place stack peg_insert pick_place_dynamic stack_dynamic peg_insert_dynamic; do
     for d in 0 1 2 4; do

@@ -166,9 +166,11 @@ def horizon_histogram(rows: list[dict], path: Path, title: str = "") -> Path:
 
 def success_vs_delay(rows: list[dict], path: Path, title: str = "") -> Path:
     """Success rate (± 95 % CI) against the inference delay d, one line per strategy kind, one panel
-    per task (in the rows' order). Rows carry `task`, `strategy`, `kind` and `delay` (0 where
-    absent: rows of runs without delay)."""
+    per task (in the rows' order), every panel on the same d axis (ticks at every d measured, so a
+    task measured at fewer delays reads on the others' scale). Rows carry `task`, `strategy`, `kind`
+    and `delay` (0 where absent: rows of runs without delay)."""
     tasks = list(dict.fromkeys(r["task"] for r in rows))
+    delays = sorted({r.get("delay", 0) for r in rows})
     fig, axes = plt.subplots(1, len(tasks), figsize=(3.2 * len(tasks) + 0.8, 3.4), sharey=True, squeeze=False)
     colors = {"fixed": "tab:gray", "rtc": "tab:blue", "a3": "tab:red"}
     for ax, task in zip(axes[0], tasks):
@@ -182,7 +184,8 @@ def success_vs_delay(rows: list[dict], path: Path, title: str = "") -> Path:
                         color=colors.get(line[0].get("kind")))
         ax.set_title(task, fontsize=9)
         ax.set_xlabel("inference delay d (control steps)")
-        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+        ax.set_xticks(delays)
+        ax.set_xlim(delays[0] - 0.5, delays[-1] + 0.5)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
     axes[0, 0].set_ylabel("success rate (%)")
