@@ -238,6 +238,19 @@ def test_compute_params_gives_the_same_outputs_without_converting_weights(params
         models.compute_params(object(), params)
 
 
+def test_evaluation_reads_a_bfloat16_policy_with_bfloat16_weights(tmp_path):
+    """`a3 eval`'s loader hands the harness `compute_params`' weights: a bfloat16 policy's linear
+    layers arrive in bfloat16, a float32 (bundled) policy's params as `models.load` gives them."""
+    from a3_jax.eval.tasks import load_task
+
+    config = models.preset("tiny", dtype="bfloat16", horizon=10, action_dim=4, obs_dim=10, num_tasks=1)
+    models.save_policy(tmp_path / "half", config, models.init_params(config, jax.random.key(0)), tasks=["reach"])
+    weights = load_task("reach", policy=str(tmp_path / "half")).params.variables["params"]
+    assert weights["blocks"]["mlp_in"]["kernel"].dtype == jnp.bfloat16
+    assert weights["time_modulation"]["kernel"].dtype == jnp.float32
+    chex.assert_trees_all_equal(load_task("reach").params, models.load("reach")[1])
+
+
 def test_bundled_multi_task_policy_declares_padding():
     """`multi` reads pick_place's 24 and peg_insert's 26 entries as its 30; a task policy pads nothing."""
     assert models.load("multi")[0].module.config.pad_obs

@@ -87,6 +87,7 @@ def evaluate_metaworld(tasks: list[str], specs: list[str], *, episodes: int = 10
         raise ValueError(f"episodes and num_workers must be ≥ 1, got {episodes}, {num_workers}")
     names = [name for task in tasks for name in expand(task if task == MT10_NAME else qualified(task))]
     policy_fn, params = models.load(policy)
+    params = models.compute_params(policy_fn, params)  # evaluation never trains: bf16 weights once
     task_ids = {name: policy_task_id(policy, name) for name in names}  # every name checked first
     values = strategy_values(specs, policy_fn)
     for value in values:  # a strategy that cannot run under the delay fails before any worker starts

@@ -54,6 +54,7 @@ def load_task(task: str, *, policy: str | None = None, perturb: str | None = Non
         env = perturbations.wrap(env, perturb)
     name = policy or nominal
     flow_policy, params = models.load(name)
+    params = models.compute_params(flow_policy, params)  # evaluation never trains: bf16 weights once
     trained_on = models.info(name).get("tasks", [])
     if nominal not in trained_on:
         raise ValueError(f"policy {name!r} was trained on {trained_on}, not on {nominal!r}")
