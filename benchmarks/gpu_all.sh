@@ -215,7 +215,7 @@ perf)
   # unroll_both is left out: on an H200 its HLO passed XLA's 2 GB protobuf limit and never compiled.
   T=$((END - SECONDS))
   timeout "$(left $((END - T * 60 / 100)))" python3 benchmarks/perf.py measure --label default --merge --horizons 10 \
-    --variants scan,unroll_depth,unroll_depth_cast,cast --out "$WORK/perf.json" > "$WORK/logs/perf_default.log" 2>&1
+    --variants scan,unroll_depth_cast,unroll_depth_cast_cudnn,unroll_depth,cast --out "$WORK/perf.json" > "$WORK/logs/perf_default.log" 2>&1
   pack
   timeout "$(left $((END - T * 25 / 100)))" python3 benchmarks/perf.py measure --label default --merge --horizons 20,50 \
     --variants scan,unroll_depth_cast --out "$WORK/perf.json" >> "$WORK/logs/perf_default.log" 2>&1

@@ -45,11 +45,12 @@ from a3_jax.models import cost
 from a3_jax.provenance import provenance
 from a3_jax.sample import sample_chunks
 
-VARIANTS = {"scan": (False, False, False), "unroll_euler": (True, False, False),
-            "unroll_depth": (False, True, False), "unroll_both": (True, True, False),
-            "cast": (False, False, True), "unroll_depth_cast": (False, True, True)}
+VARIANTS = {"scan": (False, False, False, "einsum"), "unroll_euler": (True, False, False, "einsum"),
+            "unroll_depth": (False, True, False, "einsum"), "unroll_both": (True, True, False, "einsum"),
+            "cast": (False, False, True, "einsum"), "unroll_depth_cast": (False, True, True, "einsum"),
+            "unroll_depth_cast_cudnn": (False, True, True, "cudnn")}
 """Compile variants: name → (A3Config.unroll: the Euler loops, ModelConfig.unroll_depth, the weights
-stored in the computation dtype by `models.compute_params`)."""
+stored in the computation dtype by `models.compute_params`, ModelConfig.attention)."""
 
 
 def median_ms(fn, args_for, repeats: int, warmup: int = 3) -> float:
@@ -146,9 +147,9 @@ def floor_ms(work: dict, rates: dict, num_steps: int, verify_steps: int) -> floa
 
 def measure_variant(preset: str, horizon: int, k: int, variant: str, repeats: int, profile: bool) -> dict:
     """One row: compile, cost, latency and profile of `commit` and the plain sample for one variant."""
-    unroll_euler, unroll_depth, cast = VARIANTS[variant]
+    unroll_euler, unroll_depth, cast, attention = VARIANTS[variant]
     config = models.preset(preset, horizon=horizon, action_dim=7, obs_dim=32, num_tasks=1,
-                           unroll_depth=unroll_depth)
+                           unroll_depth=unroll_depth, attention=attention)
     policy, params = models.make_policy(config), models.init_params(config, jax.random.key(0))
     if cast:
         params = models.compute_params(policy, params)
@@ -167,7 +168,7 @@ def measure_variant(preset: str, horizon: int, k: int, variant: str, repeats: in
     programs = {"commit": lambda o, kk: commit(params, o, kk, policy=policy, config=a3), "plain": plain,
                 "k_samples": lambda o, kk: samples(o, kk, k)}
     row = {"variant": variant, "unroll_euler": unroll_euler, "unroll_depth": unroll_depth,
-           "cast_weights": cast, "preset": preset,
+           "cast_weights": cast, "attention": attention, "preset": preset,
            "dtype": config.dtype, "horizon": horizon, "num_samples": k, "num_steps": a3.num_steps,
            "verify_steps": a3.verify_steps, "repeats": repeats, "parameters": models.num_parameters(params),
            **{f"work_{key}": value for key, value in workload(config, a3).items()}}
@@ -204,12 +205,22 @@ def run_measure(args) -> None:
     print(f"[{args.label}] card: " + ", ".join(f"{k} {v:.3g}" for k, v in result["card"][args.label].items()
                                                if isinstance(v, float)), flush=True)
     horizons, variants = [int(h) for h in args.horizons.split(",")], args.variants.split(",")
-    result["rows"] = [r for r in result["rows"] if (r["label"], r["horizon"], r["variant"]) not in
-                      {(args.label, h, v) for h in horizons for v in variants}]  # remeasured rows go
+    remeasured = {(args.label, h, v) for h in horizons for v in variants}
+    for name in ("rows", "failures"):  # remeasured rows and failures go
+        result[name] = [r for r in result.get(name, []) if (r["label"], r["horizon"], r["variant"]) not in remeasured]
     for horizon in horizons:
         for variant in variants:
-            row = {"label": args.label, **measure_variant(preset, horizon, args.samples, variant, args.repeats,
-                                                          not args.no_profile)}
+            try:
+                row = {"label": args.label, **measure_variant(preset, horizon, args.samples, variant, args.repeats,
+                                                              not args.no_profile)}
+            except Exception as error:  # a variant this backend cannot build: recorded, the others go on
+                message = f"{type(error).__name__}: {error}".splitlines()[0][:300]
+                result["failures"].append({"label": args.label, "horizon": horizon, "variant": variant,
+                                           "error": message})
+                print(f"[{args.label}] H={horizon} {variant}: failed: {message}", flush=True)
+                out.parent.mkdir(parents=True, exist_ok=True)
+                out.write_text(json.dumps(result, indent=1))
+                continue
             result["rows"].append(row)
             print(f"[{args.label}] H={horizon} {variant}: commit {row['commit_ms']:.2f} ms, plain "
                   f"{row['plain_ms']:.2f} ms, ratio {row['commit_over_plain']:.2f}, compile "
@@ -282,6 +293,8 @@ def report(result: dict, torch_result: dict | None) -> str:
         if best and "commit_top_kernels_ms" in best:
             lines.append("- Where the best variant's device time goes (ms a decision): " + ", ".join(
                 f"`{name[:48]}` {ms:.3f}" for name, ms in best["commit_top_kernels_ms"].items()) + ".")
+        for failure in (f for f in result.get("failures", []) if f["horizon"] == horizon):
+            lines.append(f"- Did not run: {failure['variant']} ({failure['label']}): {failure['error']}")
         lines.append("")
     return "\n".join(lines)
 

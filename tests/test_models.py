@@ -55,7 +55,8 @@ def test_presets_validate_roundtrip_and_hash():
 
 @pytest.mark.parametrize("change, match", [
     (dict(width=30, heads=4), "divisible"), (dict(dtype="float64"), "dtype"),
-    (dict(depth=0), "depth"), (dict(action_dim=0), "action_dim")])
+    (dict(depth=0), "depth"), (dict(action_dim=0), "action_dim"),
+    (dict(attention="flash"), "attention must be one of"), (dict(attention="cudnn"), "16-bit dtype")])
 def test_config_errors(change, match):
     with pytest.raises(ValueError, match=match):
         dataclasses.replace(CONFIG, **change).validate()
@@ -164,6 +165,29 @@ def test_unrolled_depth_is_the_same_function_of_the_same_weights(policy, params)
     assert models.ModelConfig.from_dict(unrolled_config.to_dict()) == unrolled_config
     with pytest.raises(ValueError, match="unroll_depth must be true or false"):
         dataclasses.replace(CONFIG, unroll_depth=1).validate()
+
+
+@pytest.mark.parametrize("extra", [{}, {"horizons": (2, 4)}])
+def test_jax_nn_attention_is_the_same_attention(params, extra):
+    """`attention="xla"` (jax.nn.dot_product_attention, the call cuDNN's kernel shares) computes the
+    einsum reference's velocity, Mixture-of-Horizons masks included, and the same attention maps;
+    the option is a compile choice: the same weights, stored in the JSON only when not the default."""
+    config = dataclasses.replace(CONFIG, **extra)
+    reference = models.make_policy(config)
+    weights = models.init_params(config, jax.random.key(0))
+    weights = models.with_weights(weights, jax.tree.map(lambda w: w + 0.2, weights.variables["params"]))
+    fused = models.with_compute(reference, attention="xla")
+    assert fused.module.config.attention == "xla" and "attention" not in config.to_dict()
+    assert models.ModelConfig.from_dict(fused.module.config.to_dict()) == fused.module.config
+    x = x_t(7)
+    ctx = reference.encode(weights, obs(task=1))
+    np.testing.assert_allclose(fused.velocity(weights, ctx, x, 0.7), reference.velocity(weights, ctx, x, 0.7),
+                               rtol=1e-5, atol=1e-5)
+    np.testing.assert_array_equal(fused.attention(weights, ctx, x, 0.7), reference.attention(weights, ctx, x, 0.7))
+    if config.horizons:
+        for got, expected in zip(fused.horizon_velocities(weights, ctx, x, 0.7),
+                                 reference.horizon_velocities(weights, ctx, x, 0.7)):
+            np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-5)
 
 
 def test_with_compute_changes_the_computation_not_the_policy(policy, params):

@@ -34,19 +34,24 @@ def test_floor_takes_the_slower_of_bandwidth_and_compute_per_step(perf):
     assert perf.floor_ms(work, rates, num_steps=10, verify_steps=5) == pytest.approx(10 * 0.1 + 5 * 0.2)
 
 
-def test_report_states_the_ratios(perf):
-    card = {"matrix_tflops": 100.0, "bandwidth_gbs": 1000.0, "kernel_in_loop_us": 5.0,
-            "kernel_straight_line_us": 2.0, "xla_flags": ""}
+CARD = {"matrix_tflops": 100.0, "bandwidth_gbs": 1000.0, "kernel_in_loop_us": 5.0,
+        "kernel_straight_line_us": 2.0, "xla_flags": ""}
+
+
+def measured(variant: str, commit: float, plain: float) -> dict:
+    """A measured row of H = 10 at the work of the floor test above."""
     work = {"work_chunk_flops": 1e9, "work_block_flops": 1e9, "work_time_path_flops": 0.0,
             "work_step_weight_bytes": 1e8, "work_dependent_steps": 15, "work_nfe": 180,
             "work_sample_batch": 8, "work_verify_batch": 20}
-    rows = [{"label": "default", "variant": variant, "horizon": 10, "num_samples": 8, "num_steps": 10,
-             "verify_steps": 5, "repeats": 100, "parameters": 7.7e7, "dtype": "bfloat16", "commit_ms": commit,
-             "plain_ms": plain, "commit_over_plain": commit / plain, "verify_ms_estimate": 1.0,
-             "commit_compile_s": 3.0, **work} for variant, commit, plain in (("scan", 8.0, 4.0),
-                                                                             ("unroll_depth", 4.0, 2.0))]
+    return {"label": "default", "variant": variant, "horizon": 10, "num_samples": 8, "num_steps": 10,
+            "verify_steps": 5, "repeats": 100, "parameters": 7.7e7, "dtype": "bfloat16", "commit_ms": commit,
+            "plain_ms": plain, "commit_over_plain": commit / plain, "verify_ms_estimate": 1.0,
+            "commit_compile_s": 3.0, **work}
+
+
+def test_report_states_the_ratios(perf):
     result = {"meta": {"device": "card", "jax": "0", "preset": "large", "date": "today"},
-              "card": {"default": card}, "rows": rows}
+              "card": {"default": CARD}, "rows": [measured("scan", 8.0, 4.0), measured("unroll_depth", 4.0, 2.0)]}
     torch_result = {"rows": [{"horizon": 10, "torch_eager_ms": 20.0, "torch_cudagraph_ms": 5.0,
                               "jax_commit_ms": 8.0}]}
     text = perf.report(result, torch_result)
@@ -62,3 +67,16 @@ def test_report_states_the_ratios(perf):
     assert "## H = 50" in only_torch  # a horizon the peer timed alone still gets its line
     torch_result["rows"][0]["jax_commit_tuned_ms"] = 4.0
     assert "tuned (straight-line blocks, bfloat16 weights) 4.00 ms, 1.25× the best PyTorch variant" in perf.report(result, torch_result)
+
+
+def test_a_variant_that_cannot_build_is_reported_not_fatal(perf):
+    """cuDNN attention needs a 16-bit model: on the CPU's float32 preset the variant fails before
+    compiling, and the report names what did not run and why."""
+    with pytest.raises(ValueError, match="16-bit dtype"):
+        perf.measure_variant("small", 8, 2, "unroll_depth_cast_cudnn", repeats=1, profile=False)
+    failure = {"label": "default", "horizon": 10, "variant": "unroll_depth_cast_cudnn",
+               "error": "ValueError: needs a 16-bit dtype"}
+    result = {"meta": {"device": "card", "jax": "0", "preset": "large", "date": "today"},
+              "card": {"default": CARD}, "rows": [measured("scan", 8.0, 4.0)], "failures": [failure]}
+    assert "- Did not run: unroll_depth_cast_cudnn (default): ValueError: needs a 16-bit dtype" in \
+        perf.report(result, None)

@@ -9,6 +9,10 @@ from typing import Any
 
 DTYPES = ("float32", "bfloat16", "float16")
 """Computation dtypes a config may name; parameters are always stored in float32."""
+ATTENTIONS = ("einsum", "xla", "cudnn")
+"""How a block computes its attention: `einsum` (explicit products and softmax, the reference),
+`xla` (`jax.nn.dot_product_attention`'s XLA implementation), `cudnn` (its fused cuDNN kernel: one
+kernel for the products and the softmax; NVIDIA GPUs, 16-bit dtypes)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,8 +46,11 @@ class ModelConfig:
       unroll_depth: compile the `depth` blocks as straight-line code instead of a loop over the
         stacked weights (the same parameters and function; on a GPU the loop's per-block launches
         go, at a compile time growing with depth). A compile choice, not part of the architecture.
+      attention: one of `ATTENTIONS`, how the blocks compute attention (the same function; the
+        attention maps `ActionExpert.attention` returns are always the explicit ones). A compile
+        choice too.
 
-    The four options default to off, and `to_dict` leaves out every option at its default, so the
+    The options default to off, and `to_dict` leaves out every option at its default, so the
     configs of models without them read and compare exactly as they did before the fields existed.
     """
 
@@ -62,6 +69,7 @@ class ModelConfig:
     action_bins: int = 0
     action_bin_range: float = 3.0
     unroll_depth: bool = False
+    attention: str = "einsum"
 
     @property
     def head_dim(self) -> int:
@@ -97,6 +105,11 @@ class ModelConfig:
                              f"({self.heads})")
         if self.dtype not in DTYPES:
             raise ValueError(f"ModelConfig.dtype must be one of {DTYPES}, got {self.dtype!r}")
+        if self.attention not in ATTENTIONS:
+            raise ValueError(f"ModelConfig.attention must be one of {ATTENTIONS}, got {self.attention!r}")
+        if self.attention == "cudnn" and self.dtype == "float32":
+            raise ValueError("ModelConfig.attention='cudnn' needs a 16-bit dtype (bfloat16 or float16); "
+                             "cuDNN's fused attention does not take float32")
         for name in ("pad_obs", "unroll_depth"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"ModelConfig.{name} must be true or false, got {getattr(self, name)!r}")
@@ -142,7 +155,8 @@ class ModelConfig:
         return cls(**data).validate(require_complete=False)
 
 
-OPTIONAL = {"pad_obs": False, "horizons": (), "action_bins": 0, "action_bin_range": 3.0, "unroll_depth": False}
+OPTIONAL = {"pad_obs": False, "horizons": (), "action_bins": 0, "action_bin_range": 3.0, "unroll_depth": False,
+            "attention": "einsum"}
 """Fields `to_dict` leaves out at these defaults (and `from_dict` takes as absent)."""
 
 

@@ -38,21 +38,25 @@ def make_policy(config: ModelConfig) -> FlaxPolicy:
                       discrete_method="discrete_actions" if config.action_bins else None)
 
 
-def with_compute(policy: FlaxPolicy, *, dtype: str | None = None, unroll_depth: bool | None = None) -> FlaxPolicy:
+def with_compute(policy: FlaxPolicy, *, dtype: str | None = None, unroll_depth: bool | None = None,
+                 attention: str | None = None) -> FlaxPolicy:
     """`policy` (the reference action expert's) computed differently, the same parameters (stored
     float32), mode scale, default horizon and capabilities: in `dtype` (one of `ModelConfig`'s
-    `DTYPES`), and/or with its blocks compiled as straight-line code (`unroll_depth=True`: on an
-    H200 the large preset's `commit` took 6.74 ms instead of 8.49 at the same compile time,
-    docs/performance.md). None keeps the policy's own setting.
+    `DTYPES`), with its blocks compiled as straight-line code (`unroll_depth=True`: on an H200 the
+    large preset's `commit` took 6.74 ms instead of 8.49 at the same compile time,
+    docs/performance.md), and/or with another attention kernel (`attention`, one of `ATTENTIONS`,
+    e.g. `"cudnn"` on an NVIDIA GPU). None keeps the policy's own setting.
 
     Raises:
-      ValueError: `policy` is not one of the reference action expert, or `dtype` is unknown.
+      ValueError: `policy` is not one of the reference action expert, or `dtype` or `attention` is
+        unknown (or cuDNN attention with a float32 dtype).
     """
     module = getattr(policy, "module", None)
     if not isinstance(module, ActionExpert):
         raise ValueError(f"another computation needs a FlaxPolicy of the reference action expert (its "
                          f"ModelConfig), got {type(policy).__name__}")
-    changes = {name: value for name, value in (("dtype", dtype), ("unroll_depth", unroll_depth)) if value is not None}
+    changes = {name: value for name, value in (("dtype", dtype), ("unroll_depth", unroll_depth),
+                                               ("attention", attention)) if value is not None}
     config = dataclasses.replace(module.config, **changes)
     config.validate()
     return dataclasses.replace(policy, module=module.clone(config=config))

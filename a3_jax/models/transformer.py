@@ -143,13 +143,17 @@ class ActionBlock(nn.Module):
         q, k, v = qkv[:, 0], qkv[:, 1], qkv[:, 2]                       # (H, heads, hd)
         k = jnp.concatenate([prefix_k, k], axis=0)                       # (S + H, heads, hd)
         v = jnp.concatenate([prefix_v, v], axis=0)
+        visible = None if key_mask is None else jnp.concatenate([jnp.ones(prefix_k.shape[:1], bool), key_mask])
         logits = jnp.einsum("qhd,khd->hqk", q, k, preferred_element_type=jnp.float32)
         logits = logits / jnp.sqrt(jnp.float32(cfg.head_dim))
-        if key_mask is not None:  # the prefix keys stay visible, so no row is all −inf
-            visible = jnp.concatenate([jnp.ones(prefix_k.shape[:1], bool), key_mask])
+        if visible is not None:  # the prefix keys stay visible, so no row is all −inf
             logits = jnp.where(visible, logits, -jnp.inf)
-        weights = jax.nn.softmax(logits, axis=-1).astype(dtype)
-        attended = jnp.einsum("hqk,khd->qhd", weights, v)
+        if cfg.attention == "einsum":
+            weights = jax.nn.softmax(logits, axis=-1).astype(dtype)
+            attended = jnp.einsum("hqk,khd->qhd", weights, v)
+        else:  # the same attention by jax.nn's kernel; the logits above serve only the maps (or go)
+            mask = None if visible is None else jnp.broadcast_to(visible, logits.shape)
+            attended = jax.nn.dot_product_attention(q, k, v, mask=mask, implementation=cfg.attention)
         out = nn.DenseGeneral(cfg.width, axis=(-2, -1), dtype=dtype, dot_general=dot, name="out")(attended)
         x = x + gate_a * out
 
