@@ -179,6 +179,7 @@ baselines)
   # … skips those: files already made are not made again).
   mkdir -p "$WORK/baselines"
   cp -n benchmarks/results/main_table_gpu/*__{fixed-grid,a3,a3-released}.json "$WORK/baselines/"  # the sweep ran a3-released
+  cp -n benchmarks/results/baselines_gpu/*__*.json "$WORK/baselines/"  # cells measured before: not again
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.03
   evaluate_wave "$NOMINAL" "${SWEEP_SPECS-a3:delta_scale=1.5 a3:delta_scale=2 a3:verifier_bits=4 a3:verify_steps=3 a3:num_steps=5:verify_steps=3}"
   evaluate_wave push "bid:weak=push_weak" baselines
