@@ -239,7 +239,7 @@ def test_compute_params_gives_the_same_outputs_without_converting_weights(params
     assert dtypes["['blocks']['qkv']['kernel']"] == jnp.bfloat16
     assert dtypes["['blocks']['modulation']"] == dtypes["['action_out']['kernel']"] == jnp.float32
     x = x_t(5)
-    for p in (half, half.quantized(4)):
+    for p in (half, half.quantized(4)) if not extra else (half,):  # the quantised verifier once
         ctx_full, ctx_cast = p.encode(full, obs(task=1)), p.encode(cast, obs(task=1))
         chex.assert_trees_all_equal(ctx_cast, ctx_full)
         np.testing.assert_array_equal(p.velocity(cast, ctx_cast, x, 0.3), p.velocity(full, ctx_full, x, 0.3))
