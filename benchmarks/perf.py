@@ -218,14 +218,12 @@ def run_measure(args) -> None:
                 result["failures"].append({"label": args.label, "horizon": horizon, "variant": variant,
                                            "error": message})
                 print(f"[{args.label}] H={horizon} {variant}: failed: {message}", flush=True)
-                out.parent.mkdir(parents=True, exist_ok=True)
-                out.write_text(json.dumps(result, indent=1))
-                continue
-            result["rows"].append(row)
-            print(f"[{args.label}] H={horizon} {variant}: commit {row['commit_ms']:.2f} ms, plain "
-                  f"{row['plain_ms']:.2f} ms, ratio {row['commit_over_plain']:.2f}, compile "
-                  f"{row['commit_compile_s']:.1f} s, kernels {row.get('commit_kernels_per_call', '-')}",
-                  flush=True)
+            else:
+                result["rows"].append(row)
+                print(f"[{args.label}] H={horizon} {variant}: commit {row['commit_ms']:.2f} ms, plain "
+                      f"{row['plain_ms']:.2f} ms, ratio {row['commit_over_plain']:.2f}, compile "
+                      f"{row['commit_compile_s']:.1f} s, kernels {row.get('commit_kernels_per_call', '-')}",
+                      flush=True)
             out.parent.mkdir(parents=True, exist_ok=True)
             out.write_text(json.dumps(result, indent=1))
 

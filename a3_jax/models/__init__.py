@@ -7,7 +7,7 @@ from a3_jax.models.policy import (compute_params, init_params, make_obs, make_po
 from a3_jax.models.transformer import ActionExpert, Context, time_embedding
 
 __all__ = [
-    "ATTENTIONS", "ActionExpert", "Context", "ModelConfig", "PRESETS", "available", "compute_params", "info", "init_params", "load",
-    "load_policy", "make_obs", "make_policy", "num_parameters", "preset", "save_policy",
-    "time_embedding", "with_compute", "with_obs_stats", "with_weights",
+    "ATTENTIONS", "ActionExpert", "Context", "ModelConfig", "PRESETS", "available", "compute_params",
+    "info", "init_params", "load", "load_policy", "make_obs", "make_policy", "num_parameters", "preset",
+    "save_policy", "time_embedding", "with_compute", "with_obs_stats", "with_weights",
 ]

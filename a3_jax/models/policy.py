@@ -38,6 +38,15 @@ def make_policy(config: ModelConfig) -> FlaxPolicy:
                       discrete_method="discrete_actions" if config.action_bins else None)
 
 
+def _expert(policy: FlaxPolicy, what: str) -> ActionExpert:
+    """`policy`'s `ActionExpert` module; a `ValueError` saying `what` needs one otherwise."""
+    module = getattr(policy, "module", None)
+    if not isinstance(module, ActionExpert):
+        raise ValueError(f"{what} needs a FlaxPolicy of the reference action expert (its ModelConfig), "
+                         f"got {type(policy).__name__}")
+    return module
+
+
 def with_compute(policy: FlaxPolicy, *, dtype: str | None = None, unroll_depth: bool | None = None,
                  attention: str | None = None) -> FlaxPolicy:
     """`policy` (the reference action expert's) computed differently, the same parameters (stored
@@ -51,10 +60,7 @@ def with_compute(policy: FlaxPolicy, *, dtype: str | None = None, unroll_depth: 
       ValueError: `policy` is not one of the reference action expert, or `dtype` or `attention` is
         unknown (or cuDNN attention with a float32 dtype).
     """
-    module = getattr(policy, "module", None)
-    if not isinstance(module, ActionExpert):
-        raise ValueError(f"another computation needs a FlaxPolicy of the reference action expert (its "
-                         f"ModelConfig), got {type(policy).__name__}")
+    module = _expert(policy, "another computation")
     changes = {name: value for name, value in (("dtype", dtype), ("unroll_depth", unroll_depth),
                                                ("attention", attention)) if value is not None}
     config = dataclasses.replace(module.config, **changes)
@@ -73,10 +79,7 @@ def compute_params(policy: FlaxPolicy, params: PolicyParams) -> PolicyParams:
     Raises:
       ValueError: `policy` is not one of the reference action expert.
     """
-    module = getattr(policy, "module", None)
-    if not isinstance(module, ActionExpert):
-        raise ValueError(f"compute_params needs a FlaxPolicy of the reference action expert (its "
-                         f"ModelConfig), got {type(policy).__name__}")
+    module = _expert(policy, "compute_params")
     return with_weights(params, cast_weights(module.config, params.variables["params"]))
 
 

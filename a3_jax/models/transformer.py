@@ -99,7 +99,7 @@ def cast_weights(config: ModelConfig, weights: Any) -> Any:
 
     def cast(path, leaf):
         names = {getattr(entry, "key", None) for entry in path}
-        return leaf.astype(dtype) if names & set(CAST_BEFORE_USE) else leaf
+        return leaf if names.isdisjoint(CAST_BEFORE_USE) else leaf.astype(dtype)
 
     return jax.tree_util.tree_map_with_path(cast, weights)
 
