@@ -1,18 +1,22 @@
 #!/usr/bin/env bash
 # MetaWorld on the GPU machine: its CPU cores simulate (one worker process each), the GPU runs the
 # policy. One phase per device call (each fits a 10-minute call; a warm machine keeps WORK):
-#   train       collect MT10 demonstrations (EPISODES successful a task, default 100) and train the
-#               bundled metaworld_mt10 policy (STEPS, default 20000, at BATCH, default 512) into
-#               WORK/checkpoints/metaworld_mt10/.
+#   train       the bundled MetaWorld policies on the GPU: metaworld_mt10 (STEPS, default 8000, at BATCH,
+#               default 512, on EPISODES successful demonstrations a task, default 500) and, from the
+#               same data and recipe, BID's weak policy (the same run stopped at 5 % of its steps,
+#               beside it) and, once it is exported, its MoH and AdaHorizon variants (at once; BASELINES=0
+#               skips the three) into WORK/checkpoints/<name>/ with training.json.
 #   table       the MT10 main table (benchmarks/metaworld_table.py, EVAL_EPISODES a cell, default
 #               100) with WORK's policy if trained here, else the bundled one; skips finished tasks.
 #   throughput  benchmarks/metaworld_throughput.py at 1, 2, 4, … workers (the machine to itself).
 # Usage, from the repository root with the wheels carried in .whl_mw/ (python 3.12: metaworld 3.1.1,
-# mujoco 3.3.0, gymnasium, farama-notifications, cloudpickle):
+# mujoco 3.3.0, gymnasium, farama-notifications, cloudpickle, glfw, pyopengl):
 #     bash benchmarks/gpu_metaworld.sh PHASE OUT [SECONDS]
-# or, for training only, with the datasets carried instead of the wheels (they fit the carry limit):
+# or, for training only, with the datasets carried instead of the wheels (`a3 collect --task mt10
+# --episodes 500 --workers 2 --out runs/metaworld/data` in the MetaWorld environment: 11 MB, 8 minutes
+# on 2 cores; no MetaWorld needed on the GPU machine then):
 #     DATA=runs/metaworld/data bash benchmarks/gpu_metaworld.sh train OUT [SECONDS]
-# Results are packed into OUT/metaworld_results.tgz (and the policy into OUT/policy_metaworld_mt10.tgz).
+# Results are packed into OUT/metaworld_results.tgz, each trained policy into OUT/policy_<name>.tgz.
 PHASE=${1:?usage: gpu_metaworld.sh train|table|throughput OUT [SECONDS]}
 OUT=${2:?usage: gpu_metaworld.sh train|table|throughput OUT [SECONDS]}
 END=$((SECONDS + ${3:-560}))
@@ -32,8 +36,10 @@ CORES=$(nproc)
 left() { echo $(( END - 15 - SECONDS > 1 ? END - 15 - SECONDS : 1 )); }
 pack() {
   tar -czf "$OUT/metaworld_results.tgz" -C "$WORK" --exclude=./checkpoints --exclude=./train .
-  [ -f "$WORK/checkpoints/metaworld_mt10/training.json" ] && \
-    tar -czf "$OUT/policy_metaworld_mt10.tgz" -C "$WORK/checkpoints" metaworld_mt10
+  for dir in "$WORK"/checkpoints/*/; do
+    name=$(basename "$dir")
+    [ -f "$dir/training.json" ] && tar -czf "$OUT/policy_$name.tgz" -C "$WORK/checkpoints" "$name"
+  done
   return 0
 }
 POLICY=metaworld_mt10
@@ -42,9 +48,29 @@ case "$PHASE" in
 train)
   # DATA=DIR: train on datasets collected elsewhere (DIR/<name>/, e.g. runs/metaworld/data carried
   # from the machine that collected them): no MetaWorld needed here, so no wheels either.
-  timeout "$(left)" python3 benchmarks/train_metaworld.py --episodes "${EPISODES:-100}" --steps "${STEPS:-20000}" \
-    --batch-size "${BATCH:-512}" --workers "$CORES" --envs $((2 * CORES)) --work "$WORK/train" \
-    ${DATA:+--data-root "$DATA"} --bundle-root "$WORK/checkpoints" --no-progress 2>&1 | tail -30 ;;
+  if [ -z "${DATA:-}" ]; then
+    DATA=$WORK/train/data
+    timeout "$(left)" python3 -m a3_jax.cli collect --task mt10 --episodes "${EPISODES:-500}" --workers "$CORES" \
+      --envs $((2 * CORES)) --no-progress --out "$DATA" > "$WORK/logs/collect.log" 2>&1 || { tail "$WORK/logs/collect.log"; exit 1; }
+  fi
+  STEPS=${STEPS:-8000}
+  train() {  # train NAME ARGS...: one train_metaworld.py run on DATA into WORK/checkpoints/NAME
+    local name=$1; shift
+    timeout "$(left)" python3 benchmarks/train_metaworld.py --data-root "$DATA" --work "$WORK/train" --name "$name" \
+      --bundle-root "$WORK/checkpoints" --no-progress "$@" > "$WORK/logs/train_$name.log" 2>&1
+  }
+  sizes="--steps $STEPS --batch-size ${BATCH:-512}"
+  train metaworld_mt10 $sizes &
+  [ "${BASELINES:-1}" = 1 ] && train metaworld_mt10_weak $sizes --until-step $(( (STEPS / 20 + 99) / 100 * 100 )) &
+  wait
+  pack
+  if [ "${BASELINES:-1}" = 1 ] && [ -f "$WORK/checkpoints/metaworld_mt10/training.json" ]; then
+    for kind in moh adahorizon; do  # the reference's recipe and data (its training.json), one option changed
+      train "metaworld_mt10_$kind" --baseline "$kind" --reference "$WORK/checkpoints/metaworld_mt10" &
+    done
+    wait
+  fi
+  tail -n 2 "$WORK"/logs/train_*.log ;;
 table)
   timeout "$(left)" python3 benchmarks/metaworld_table.py --episodes "${EVAL_EPISODES:-100}" --workers "$CORES" \
     --policy "$POLICY" --out "$WORK/table" > "$WORK/logs/table.log" 2>&1

@@ -108,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
               "demonstrations": demos}
     if reference:
         record |= {"baseline": args.baseline, "reference": {
-            "policy": args.reference, "same_data": hashes == reference["content_hashes"],
+            "policy": pathlib.Path(args.reference).name, "same_data": hashes == reference["content_hashes"],
             "overrides": overrides}}
     directory, metrics = recipe.train_policy(
         [mw.qualified(n) for n in names], out=work / args.name, steps=steps,
