@@ -13,7 +13,7 @@
 # mujoco 3.3.0, gymnasium, farama-notifications, cloudpickle, glfw, pyopengl):
 #     bash benchmarks/gpu_metaworld.sh PHASE OUT [SECONDS]
 # or, for training only, with the datasets carried instead of the wheels (`a3 collect --task mt10
-# --episodes 500 --workers 2 --out runs/metaworld/data` in the MetaWorld environment: 11 MB, 8 minutes
+# --episodes 500 --workers 2 --out runs/metaworld/data` in the MetaWorld environment: 17 MB, 5 minutes
 # on 2 cores; no MetaWorld needed on the GPU machine then):
 #     DATA=runs/metaworld/data bash benchmarks/gpu_metaworld.sh train OUT [SECONDS]
 # Results are packed into OUT/metaworld_results.tgz, each trained policy into OUT/policy_<name>.tgz.
