@@ -2,7 +2,8 @@
 
 Each decision is computed while the previous one executes, for d control steps (`a3_jax.eval.delay`,
 docs/eval.md "Inference delay"). For each task and each d: `evaluate_task(task, [fixed:L, rtc:L,
-a3], delay=d)` on the same episodes, L the task policy's default horizon (`--horizon` to set it),
+a3], delay=d)` on the same episodes, L the task policy's default horizon (`--horizon` to set it;
+`--a3` other A³ names in place of `a3`, e.g. `a3,a3:max_horizon=5`, an end-position cap),
 one results file per (task, d) under `--out` (a file already there is kept, not recomputed, so a
 rerun after a cut-off call does only what is missing; a (task, d) cut off midway resumes from its
 finished strategies). Then, from every results file under `--out` (so
@@ -27,9 +28,9 @@ DELAYS = "0,1,2,4"
 KINDS = ("fixed", "rtc", "a3")  # the rows' order in the table
 
 
-def specs(default_horizon: int) -> list[str]:
-    """The strategies compared, at the fixed end position L = `default_horizon`."""
-    return [f"fixed:{default_horizon}", f"rtc:{default_horizon}", "a3"]
+def specs(default_horizon: int, a3: tuple[str, ...] = ("a3",)) -> list[str]:
+    """The strategies compared: fixed and RTC at the end position L = `default_horizon`, then `a3`."""
+    return [f"fixed:{default_horizon}", f"rtc:{default_horizon}", *a3]
 
 
 def collect(out: Path) -> tuple[list[dict], dict]:
@@ -61,7 +62,8 @@ def markdown(rows: list[dict], info: dict) -> str:
 
     delays = sorted({r["delay"] for r in rows})
     tasks = list(dict.fromkeys(r["task"] for r in rows))
-    at = {(r["task"], r["kind"], r["delay"]): r for r in rows}
+    at = {(r["task"], r["strategy"], r["delay"]): r for r in rows}
+    by_kind = {(r["task"], r["kind"], r["delay"]): r for r in rows if r["kind"] != "a3"}  # one fixed, one rtc
 
     def p_value(a3: dict, other: dict | None) -> str:
         if other is None or not a3.get("outcomes") or not other.get("outcomes"):
@@ -86,17 +88,20 @@ def markdown(rows: list[dict], info: dict) -> str:
              "every task has. Produced by `python benchmarks/delay.py`.", "",
              "| task | strategy | " + " | ".join(f"d = {d}" for d in delays) + " |",
              "| --- | --- |" + " --- |" * len(delays)]
-    for task, kind, name in dict.fromkeys((r["task"], r["kind"], r["strategy"]) for r in rows):
-        cells = [cell(at.get((task, kind, d)), {k: at.get((task, k, d)) for k in KINDS}) for d in delays]
+    for task, name in dict.fromkeys((r["task"], r["strategy"]) for r in rows):
+        cells = [cell(at.get((task, name, d)), {k: by_kind.get((task, k, d)) for k in ("fixed", "rtc")})
+                 for d in delays]
         lines.append(f"| {task} | `{name}` | " + " | ".join(cells) + " |")
-    if len(tasks) > 1:
-        merged = {d: {k: {**pooled([at[t, k, d] for t in tasks]), "kind": k} if all((t, k, d) in at for t in tasks)
-                      else None for k in KINDS} for d in delays}
-        for kind in KINDS:
-            if all(m[kind] is None for m in merged.values()):
+    if len(tasks) > 1:  # fixed:L and rtc:L pooled by kind (L may differ per task), each A³ name by name
+        groups = {"fixed": "fixed", "rtc": "rtc", **{r["strategy"]: "a3" for r in rows if r["kind"] == "a3"}}
+        key = lambda group, t, d: by_kind.get((t, group, d)) if group in ("fixed", "rtc") else at.get((t, group, d))
+        merged = {d: {g: {**pooled([key(g, t, d) for t in tasks]), "kind": kind}
+                      if all(key(g, t, d) for t in tasks) else None for g, kind in groups.items()} for d in delays}
+        for group in groups:
+            if all(m[group] is None for m in merged.values()):
                 continue
-            name = {"fixed": "fixed:L", "rtc": "rtc:L", "a3": "a3"}[kind]
-            cells = [cell(m[kind], m) for m in merged.values()]
+            name = {"fixed": "fixed:L", "rtc": "rtc:L"}.get(group, group)
+            cells = [cell(m[group], m) for m in merged.values()]
             lines.append(f"| all tasks, pooled | `{name}` | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -109,6 +114,8 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--horizon", type=int, default=None,
                         help="the fixed end position L of fixed:L and rtc:L (default: each task policy's default horizon)")
+    parser.add_argument("--a3", default="a3", help="comma-separated A³ names compared (default a3; e.g. "
+                        "a3,a3:max_horizon=5)")
     parser.add_argument("--out", default="benchmarks/results/delay")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-timing", action="store_true",
@@ -121,16 +128,19 @@ def main() -> None:
 
     out = Path(args.out)
     delays = [int(d) for d in args.delays.split(",")]
+    a3_specs = tuple(args.a3.split(","))
+    if any(spec != "a3" and not spec.startswith(("a3:", "a3-")) for spec in a3_specs):
+        parser.error(f"--a3 takes A³ names (a3, a3:FIELD=VALUE…, a3-released), got {args.a3!r}")
     for task in filter(None, args.tasks.split(",")):
         horizon = args.horizon or getattr(load_task(task).policy, "default_horizon", None)
         if horizon is None:
             raise SystemExit(f"{task}: its policy declares no default_horizon; pass --horizon L")
         for d in delays:
-            if (out / f"{results_name(task, specs(horizon), None, d)}.json").exists():
+            if (out / f"{results_name(task, specs(horizon, a3_specs), None, d)}.json").exists():
                 print(f"{task}, d = {d}: kept", flush=True)
                 continue
             start = time.perf_counter()
-            evaluate_task(task, specs(horizon), episodes=args.episodes, seed=args.seed, out_dir=out,
+            evaluate_task(task, specs(horizon, a3_specs), episodes=args.episodes, seed=args.seed, out_dir=out,
                           timing=not args.no_timing, trace_envs=0, delay=d, progress=lambda line: None)
             print(f"{task}, d = {d}: {time.perf_counter() - start:.0f} s", flush=True)
     rows, info = collect(out)

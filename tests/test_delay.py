@@ -438,3 +438,34 @@ def test_benchmark_table_and_plot_from_results_files(tmp_path):
     assert f"p = {results.mcnemar_p(''.join(a3_out), ''.join(rtc_out)):.3f} (RTC), " \
            f"{results.mcnemar_p(''.join(a3_out), ''.join(fixed_out)):.3f} (fixed)" in line
     assert "| all tasks, pooled | `fixed:L` | – | 62.5 ± " in table
+
+
+def test_benchmark_compares_several_a3_names_each_against_rtc_and_fixed(tmp_path):
+    """`delay.py --a3 a3,a3:max_horizon=4`: one row per A³ name, each with its own paired p against
+    the one RTC and the one fixed row at its d, and its own pooled row over the tasks."""
+    from a3_jax.eval import results
+    from a3_jax.eval.rollout import EpisodeStats
+
+    bench = _benchmark()
+    policy = PointPolicy(horizon=6)
+    names = bench.specs(3, ("a3", "a3:max_horizon=4"))
+    assert names == ["fixed:3", "rtc:3", "a3", "a3:max_horizon=4"]
+
+    def stats(wins, n=8):
+        z = np.zeros(n, np.int32)
+        return EpisodeStats(np.arange(n) < wins, z + 10, z + 2, z + 6, z + 20, np.zeros((n, 6), np.int32), z)
+
+    for task, wins in (("stack", (4, 4, 2, 8)), ("push", (4, 4, 2, 8))):
+        rows = [results.summarize(stats(w), strategies.parse(name, policy), task=task, delay=2)
+                for w, name in zip(wins, names)]
+        results.write(tmp_path / f"{task}.json", {"episodes": 8, "task": task}, rows)
+    table = bench.markdown(*bench.collect(tmp_path))
+    capped = next(l for l in table.splitlines() if l.startswith("| stack | `a3:max_horizon=4`"))
+    plain = next(l for l in table.splitlines() if l.startswith("| stack | `a3` |"))
+    assert "| 100.0 ±" in capped and "| 25.0 ±" in plain
+    # 8 of 8 against 4 of 8 (RTC and fixed alike): the four discordant episodes all go one way.
+    p = results.mcnemar_p("1" * 8, "1" * 4 + "0" * 4)
+    assert capped.endswith(f"p = {p:.3f} (RTC), {p:.3f} (fixed) |")
+    pooled = [l for l in table.splitlines() if l.startswith("| all tasks, pooled |")]
+    assert [l.split("|")[2].strip() for l in pooled] == ["`fixed:L`", "`rtc:L`", "`a3`", "`a3:max_horizon=4`"]
+    assert f"p = {results.mcnemar_p('1' * 16, ('1' * 4 + '0' * 4) * 2):.3f} (RTC)" in pooled[3]
