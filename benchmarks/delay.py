@@ -62,8 +62,8 @@ def markdown(rows: list[dict], info: dict) -> str:
 
     delays = sorted({r["delay"] for r in rows})
     tasks = list(dict.fromkeys(r["task"] for r in rows))
-    at = {(r["task"], r["strategy"], r["delay"]): r for r in rows}
-    by_kind = {(r["task"], r["kind"], r["delay"]): r for r in rows if r["kind"] != "a3"}  # one fixed, one rtc
+    group = lambda r: r["strategy"] if r["kind"] == "a3" else r["kind"]  # one fixed, one rtc, each A³ name
+    at = {(r["task"], group(r), r["delay"]): r for r in rows}
 
     def p_value(a3: dict, other: dict | None) -> str:
         if other is None or not a3.get("outcomes") or not other.get("outcomes"):
@@ -88,20 +88,18 @@ def markdown(rows: list[dict], info: dict) -> str:
              "every task has. Produced by `python benchmarks/delay.py`.", "",
              "| task | strategy | " + " | ".join(f"d = {d}" for d in delays) + " |",
              "| --- | --- |" + " --- |" * len(delays)]
-    for task, name in dict.fromkeys((r["task"], r["strategy"]) for r in rows):
-        cells = [cell(at.get((task, name, d)), {k: by_kind.get((task, k, d)) for k in ("fixed", "rtc")})
-                 for d in delays]
+    for task, g, name in dict.fromkeys((r["task"], group(r), r["strategy"]) for r in rows):
+        cells = [cell(at.get((task, g, d)), {k: at.get((task, k, d)) for k in ("fixed", "rtc")}) for d in delays]
         lines.append(f"| {task} | `{name}` | " + " | ".join(cells) + " |")
     if len(tasks) > 1:  # fixed:L and rtc:L pooled by kind (L may differ per task), each A³ name by name
-        groups = {"fixed": "fixed", "rtc": "rtc", **{r["strategy"]: "a3" for r in rows if r["kind"] == "a3"}}
-        key = lambda group, t, d: by_kind.get((t, group, d)) if group in ("fixed", "rtc") else at.get((t, group, d))
-        merged = {d: {g: {**pooled([key(g, t, d) for t in tasks]), "kind": kind}
-                      if all(key(g, t, d) for t in tasks) else None for g, kind in groups.items()} for d in delays}
-        for group in groups:
-            if all(m[group] is None for m in merged.values()):
+        kinds = {group(r): r["kind"] for r in rows}
+        merged = {d: {g: {**pooled([at[t, g, d] for t in tasks]), "kind": kind}
+                      if all((t, g, d) in at for t in tasks) else None for g, kind in kinds.items()} for d in delays}
+        for g in kinds:
+            if all(m[g] is None for m in merged.values()):
                 continue
-            name = {"fixed": "fixed:L", "rtc": "rtc:L"}.get(group, group)
-            cells = [cell(m[group], m) for m in merged.values()]
+            name = {"fixed": "fixed:L", "rtc": "rtc:L"}.get(g, g)
+            cells = [cell(m[g], m) for m in merged.values()]
             lines.append(f"| all tasks, pooled | `{name}` | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -122,6 +120,7 @@ def main() -> None:
                         help="skip the per-decision latency (e.g. when other jobs share the device)")
     args = parser.parse_args()
 
+    from a3_jax import strategies
     from a3_jax.eval import plots
     from a3_jax.eval.run import evaluate_task, results_name
     from a3_jax.eval.tasks import load_task
@@ -129,8 +128,11 @@ def main() -> None:
     out = Path(args.out)
     delays = [int(d) for d in args.delays.split(",")]
     a3_specs = tuple(args.a3.split(","))
-    if any(spec != "a3" and not spec.startswith(("a3:", "a3-")) for spec in a3_specs):
-        parser.error(f"--a3 takes A³ names (a3, a3:FIELD=VALUE…, a3-released), got {args.a3!r}")
+    try:
+        for spec in a3_specs:
+            strategies.a3_config(spec)  # an A³ name with valid options, or ValueError
+    except ValueError as error:
+        parser.error(f"--a3: {error}")
     for task in filter(None, args.tasks.split(",")):
         horizon = args.horizon or getattr(load_task(task).policy, "default_horizon", None)
         if horizon is None:
