@@ -12,9 +12,11 @@
 # Usage, from the repository root with the wheels carried in .whl_mw/ (python 3.12: metaworld 3.1.1,
 # mujoco 3.3.0, gymnasium, farama-notifications, cloudpickle, glfw, pyopengl):
 #     bash benchmarks/gpu_metaworld.sh PHASE OUT [SECONDS]
-# or, for training only, with the datasets carried instead of the wheels (`a3 collect --task mt10
-# --episodes 500 --workers 2 --out runs/metaworld/data` in the MetaWorld environment: 17 MB, 5 minutes
-# on 2 cores; no MetaWorld needed on the GPU machine then):
+# or, for training (the way to train: collecting here is no faster than on a 2-core CPU and eats the
+# call; on an H100 machine, 16 workers, 2026-12-24, 3 of the 10 tasks in 525 s), with the datasets
+# carried instead of the wheels (`a3 collect --task mt10 --episodes 500 --workers 2 --out
+# runs/metaworld/data` in the MetaWorld environment: 17 MB, about 2 minutes a task on 2 cores; no
+# MetaWorld needed on the GPU machine then):
 #     DATA=runs/metaworld/data bash benchmarks/gpu_metaworld.sh train OUT [SECONDS]
 # Results are packed into OUT/metaworld_results.tgz, each trained policy into OUT/policy_<name>.tgz.
 PHASE=${1:?usage: gpu_metaworld.sh train|table|throughput OUT [SECONDS]}
