@@ -15,7 +15,7 @@
 # or, for training (the way to train: collecting here is no faster than on a 2-core CPU and eats the
 # call; on an H100 machine, 16 workers, 2026-12-24, 3 of the 10 tasks in 525 s), with the datasets
 # carried instead of the wheels (`a3 collect --task mt10 --episodes 500 --workers 2 --out
-# runs/metaworld/data` in the MetaWorld environment: 17 MB, about 2 minutes a task on 2 cores; no
+# runs/metaworld/data` in the MetaWorld environment: 16 MB, about 1.5 minutes a task on 2 cores; no
 # MetaWorld needed on the GPU machine then):
 #     DATA=runs/metaworld/data bash benchmarks/gpu_metaworld.sh train OUT [SECONDS]
 # Results are packed into OUT/metaworld_results.tgz, each trained policy into OUT/policy_<name>.tgz.
