@@ -235,7 +235,8 @@ perf)
 torch)
   # The PyTorch peer (needs torch on the machine), then the report joining it to the perf phase's file.
   # TORCH_SCOPE=decision TORCH_MODES=… compiles the whole decision too (its inductor build had not
-  # finished H = 10 after five minutes on an H200); the check runs apart (CHECK=0 skips it).
+  # finished H = 10 after five minutes on an H200); the check runs apart (CHECK=0 skips it) and loads the
+  # bundled push policy, so keep a3_jax/checkpoints/push in the checkout when slimming it for the carry.
   [ "${CHECK:-1}" = 1 ] && timeout "$(left $((END - 300)))" python3 benchmarks/torch_reference.py check \
     --check-count 20 > "$WORK/logs/perf_torch_check.log" 2>&1
   timeout "$(left $((END - 20)))" python3 benchmarks/torch_reference.py time --preset large --horizons ${PERF_HORIZONS:-10,50,20} \
