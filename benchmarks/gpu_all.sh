@@ -192,17 +192,25 @@ baselines)
 perturbed)
   # The methods under each observation perturbation (PERTURBS, default "noise:0.005 stale:2 mask:0.1"):
   # PERTURB_SPECS (the fixed grid, A³ and the baselines that need no model of their own) on the nominal
-  # tasks, 1000 episodes, untimed, one process per (perturbation, task, method), at most 24 at once,
-  # and the same methods unperturbed (the grid and A³ copied from main_table_gpu/); then
+  # tasks, 1000 episodes, untimed, one process per (perturbation, task, method), about PERTURB_JOBS
+  # (default 30) at once, and the same methods unperturbed (copied from main_table_gpu/ and
+  # baselines_gpu/: the same seed, so the same episodes; what is missing is run); then
   # benchmarks/baselines.py --perturb none,P,…: baselines_P.md per perturbation and robustness.md.
   mkdir -p "$WORK/perturbed"
   cp -n benchmarks/results/main_table_gpu/*__{fixed-grid,a3}.json "$WORK/perturbed/"
-  export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.02
   PERTURB_SPECS=${PERTURB_SPECS:-"fixed-grid a3 ensemble autohorizon bid:weak=none a3:checks=invariance"}
+  for task in $NOMINAL; do
+    for spec in $PERTURB_SPECS; do
+      cp -n "benchmarks/results/baselines_gpu/${task}__${spec//[^A-Za-z0-9_.+-]/-}.json" "$WORK/perturbed/" 2>/dev/null
+    done
+  done
+  export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.02
   PERTURBS=${PERTURBS:-"noise:0.005 stale:2 mask:0.1"}
   for perturb in $PERTURBS; do
-    while [ "$(jobs -r | wc -l)" -gt 24 ]; do sleep 10; pack; done
-    evaluate_wave "$NOMINAL" "$PERTURB_SPECS" perturbed "$perturb"
+    for task in $NOMINAL; do
+      while [ "$(jobs -r | wc -l)" -gt "${PERTURB_JOBS:-30}" ]; do sleep 10; pack; done
+      evaluate_wave "$task" "$PERTURB_SPECS" perturbed "$perturb"
+    done
   done
   evaluate_wave "$NOMINAL" "$PERTURB_SPECS" perturbed
   wait_packing
