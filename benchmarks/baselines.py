@@ -13,6 +13,12 @@ network evaluations and inference time per episode, A³'s paired verdict against
 method is best where and the cheapest tied with it), `baselines.json` and `baselines.png` (success
 against network evaluations per episode, every method, one panel per task).
 
+Runs made with `--no-timing` leave the inference column empty; where `--out` holds
+`decision_latency.json` (`benchmarks/decision_latency.py`: each method's decision latency at batch
+1, measured apart, with the device to itself), each such row's inference is that latency × its
+forward calls per episode, and the table's header names the machine it was measured on
+(`--latency FILE` reads another file; `--latency none` leaves the column as the runs wrote it).
+
 `--perturb P` tables the runs of `a3 eval --perturb P` instead (`TASK__P__SPEC.json`, P file-safe)
 into `baselines_P.*`. Several, `--perturb none,noise:0.005,stale:2` (`none`: the unperturbed runs),
 write each one's table and `robustness.md` + JSON: every method pooled over the tasks all of them
@@ -26,6 +32,8 @@ from pathlib import Path
 from a3_jax.eval import plots, results, tables
 from a3_jax.eval.run import merged_meta, results_present, table_tasks
 
+LATENCY_JSON = "decision_latency.json"  # as benchmarks/decision_latency.py writes it
+
 SPECS = "a3,ensemble,autohorizon,bid:weak=none,a3:checks=invariance,a3:cluster_method=none,a3-released"
 
 
@@ -37,6 +45,9 @@ def main() -> None:
     parser.add_argument("--tasks", default=None,
                         help="comma-separated tasks in table order, mt10 for MetaWorld's ten (default: the "
                              "MJX suite's)")
+    parser.add_argument("--latency", default=None,
+                        help="measured decision latencies for the untimed rows (default: OUT/decision_latency.json "
+                             "where present; none: leave them empty)")
     parser.add_argument("--perturb", default=None,
                         help="the observation perturbation of the runs to table, as given to a3 eval --perturb, "
                              "or several, comma-separated, `none` for the unperturbed runs; several also write "
@@ -47,6 +58,8 @@ def main() -> None:
         parser.error(f"--a3 {args.a3!r} must be one of --specs")
     tasks = table_tasks(args.tasks)
     settings = ["" if p == "none" else p for p in (args.perturb or "none").split(",")]
+    latency = read_latency(out / LATENCY_JSON if args.latency is None else
+                           None if args.latency == "none" else Path(args.latency), args.latency is None)
     found = {}
     for perturb in settings:
         per_task, info = results_present(out, ["fixed-grid", *specs], tasks, perturb or None)
@@ -55,11 +68,39 @@ def main() -> None:
             raise SystemExit(f"no task under {out} has results{under} for the fixed grid and every one of {specs}")
         if perturb:
             info["perturb"] = perturb
+        if latency is not None:
+            per_task = with_measured_latency(per_task, info, latency)
         summaries = tables.baselines_summaries(per_task, info, specs, args.a3)
         print(write_table(out, summaries, info, args.a3))
         found[perturb] = summaries, info
     if len(settings) > 1:
         write_robustness(out, found, args.a3)
+
+
+def read_latency(path: Path | None, optional: bool) -> dict | None:
+    """The contents of a `decision_latency.json` (None: no path, or an `optional` one that is absent)."""
+    if path is None or (optional and not path.exists()):
+        return None
+    if not path.exists():
+        raise SystemExit(f"--latency {path}: no such file (benchmarks/decision_latency.py writes it)")
+    return json.loads(path.read_text())
+
+
+def with_measured_latency(per_task: dict[str, list[dict]], info: dict, latency: dict) -> dict[str, list[dict]]:
+    """`per_task` with each untimed row's inference filled from `latency` (its policy's, its
+    strategy's decision latency × its forward calls); rows timed in their run, and pairs the file
+    lacks, are kept as they are. Sets `info["inference"]`, the note the table's header shows."""
+    filled = {}
+    for task, rows in per_task.items():
+        policy = info["tasks"][task].get("policy")
+        filled[task] = [
+            results.with_latency(row, seconds) if row.get("inference_s_per_episode") is None
+            and (seconds := latency["latency_s"].get(row.get("policy") or policy, {}).get(row["strategy"])) is not None
+            else row for row in rows]
+    meta = latency["meta"]
+    info["inference"] = (f"each method's decision latency at batch 1 measured apart on {meta['device']} "
+                         f"({meta['platform']}, {meta['date']}; `benchmarks/decision_latency.py`) × its calls")
+    return filled
 
 
 def write_table(out: Path, summaries: dict, info: dict, a3: str) -> str:

@@ -23,6 +23,9 @@
 #   perf        timed, the device to itself: a3_jax's decision under its compile variants (with and
 #               without bfloat16-stored weights, command buffers, dynamic-slice fusion), the card's
 #               rates and a kernel profile (benchmarks/perf.py), large preset, H = 10, 20, 50, K = 8.
+#   latency     timed, the device to itself: each (policy, method) pair's decision latency at batch 1 of
+#               the baselines table (BASELINE_SPECS on the nominal tasks' policies, benchmarks/decision_latency.py),
+#               for baselines.py's inference column (decision_latency.json; copy it beside the tables).
 #   torch       timed: its PyTorch peer (benchmarks/torch_reference.py: eager, torch.compile, CUDA
 #               graphs; needs torch on the machine), then perf.md joining both.
 # The timed phases add to the results files (--merge: same device kept, another device starts a new
@@ -46,8 +49,8 @@
 # returns few files and refuses names with '+', which results files have); unpack it here and
 # rebuild the tables with main_table.py --table-only / ablation.py --tasks "" --out DIR.
 source benchmarks/gpu_env.sh
-PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|loop|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|perf|torch|delay|moh OUT [SECONDS]}
-OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|loop|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|perf|torch|delay|moh OUT [SECONDS]}
+PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|loop|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|latency|perf|torch|delay|moh OUT [SECONDS]}
+OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|loop|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|latency|perf|torch|delay|moh OUT [SECONDS]}
 END=$((SECONDS + ${3:-560}))
 WORK=/tmp/a3_gpu_results
 SIZES="1 8 64 512 4096 16384 32768"
@@ -217,6 +220,12 @@ perturbed)
   specs=$(echo "$PERTURB_SPECS" | tr ' ' '\n' | grep -vx fixed-grid | paste -sd,)
   python3 benchmarks/baselines.py --out "$WORK/perturbed" --perturb "none,${PERTURBS// /,}" --specs "$specs" > /dev/null
   ls "$WORK/perturbed" | wc -l ;;
+latency)
+  mkdir -p "$WORK/latency"
+  cp -n benchmarks/results/baselines_gpu/*__*.json "$WORK/latency/"
+  timeout "$(left $((END - 10)))" python3 benchmarks/decision_latency.py --out "$WORK/latency" \
+    --specs "a3,${BASELINE_SPECS// /,}" --tasks "${NOMINAL// /,}" > "$WORK/logs/decision_latency.log" 2>&1
+  tail -n 3 "$WORK/logs/decision_latency.log" ;;
 perf)
   # a3_jax's compile variants under XLA's default flags (H = 10, then H = 20, 50 the two that matter),
   # then with command buffers that capture the loops too (CUDA graphs through XLA; H = 10), one
@@ -324,7 +333,7 @@ moh)
   done
   wait_packing
   tail -n 3 "$WORK"/logs/train_moh.log; ls "$WORK/moh_policy" ;;
-*) echo "unknown phase $PHASE (train, paper, tables, throughput, loop, scale, ablation, sweep, determinism, determinism_cost, baselines, perturbed, perf, torch, delay, moh)"; exit 2 ;;
+*) echo "unknown phase $PHASE (train, paper, tables, throughput, loop, scale, ablation, sweep, determinism, determinism_cost, baselines, perturbed, latency, perf, torch, delay, moh)"; exit 2 ;;
 esac
 pack
 echo "$PHASE done with $(left) s left"

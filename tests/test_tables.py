@@ -214,3 +214,44 @@ def test_robustness_table_sets_each_perturbations_pooled_rows_side_by_side():
     assert pooled["stale:2"][2]["success_rate"] == 0.5
     with pytest.raises(ValueError, match="not have the same tasks and methods"):
         tables.robustness_table({"": setting("1" * 40), "mask:0.1": {"push": setting("1" * 40)["push"]}}, INFO)
+
+
+def test_baselines_script_fills_untimed_rows_from_measured_decision_latency(tmp_path, monkeypatch):
+    import json
+    import sys
+
+    from a3_jax.eval.run import results_name
+
+    meta = {"device": "gpu0", "platform": "gpu", "jax": "0.11", "date": "today", "episodes": 40,
+            "default_horizon": 2, "policy": "push"}
+    timed_a3 = results.with_latency(row("a3", "1" * 40, 12.0), 0.5)  # a run that was timed keeps its own
+    results.write(tmp_path / f"{results_name('push', ['fixed-grid', 'a3'], None)}.json", meta,
+                  grid() + [timed_a3], None)
+    results.write(tmp_path / f"{results_name('push', ['ensemble'], None)}.json", meta,
+                  [row("ensemble", "1" * 39 + "0", 48.0)], None)
+    latency = {"meta": {"device": "NVIDIA H100", "platform": "gpu", "date": "2026-12-25 05:00:00"},
+               "latency_s": {"push": {"fixed:1": 0.002, "fixed:2": 0.002, "ensemble": 0.003, "a3": 0.01}}}
+    (tmp_path / "decision_latency.json").write_text(json.dumps(latency))
+    script = benchmark_scripts.load("baselines")
+    monkeypatch.setattr(sys, "argv", ["baselines.py", "--out", str(tmp_path), "--specs", "a3,ensemble",
+                                      "--tasks", "push"])
+    script.main()
+    methods = {m["method"]: m for m in json.loads((tmp_path / "baselines.json").read_text())["tasks"]["push"]["methods"]}
+    assert methods["ensemble"]["inference_s_per_episode"] == pytest.approx(0.003 * 48.0)
+    assert methods["default (fixed:2)"]["inference_s_per_episode"] == pytest.approx(0.002 * 20.0)
+    assert methods["a3"]["inference_s_per_episode"] == pytest.approx(0.5 * 12.0)
+    best = next(m for name, m in methods.items() if name.startswith("best fixed"))
+    assert best["strategy"] == "fixed:3" and best["inference_s_per_episode"] is None  # not in the file
+    text = (tmp_path / "baselines.md").read_text()
+    assert "measured apart on NVIDIA H100" in text and "| 0.144 |" in text
+    # --latency none: the column as the runs wrote it.
+    monkeypatch.setattr(sys, "argv", ["baselines.py", "--out", str(tmp_path), "--specs", "a3,ensemble",
+                                      "--tasks", "push", "--latency", "none"])
+    script.main()
+    methods = {m["method"]: m for m in json.loads((tmp_path / "baselines.json").read_text())["tasks"]["push"]["methods"]}
+    assert methods["ensemble"]["inference_s_per_episode"] is None
+    assert "measured apart" not in (tmp_path / "baselines.md").read_text()
+    monkeypatch.setattr(sys, "argv", ["baselines.py", "--out", str(tmp_path), "--specs", "a3,ensemble",
+                                      "--tasks", "push", "--latency", str(tmp_path / "missing.json")])
+    with pytest.raises(SystemExit, match="no such file"):
+        script.main()

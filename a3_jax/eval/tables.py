@@ -230,7 +230,8 @@ def baselines_table(summaries: dict[str, dict], info: dict, a3_spec: str = "a3",
              f"Device: {info['device']} ({info['platform']}), jax {info['jax']}, {info['date']}; "
              f"{info['episodes']} episodes per cell, every method on the same episodes. Success ± half-width "
              "of the 95 % Wilson interval; l* = mean committed horizon; calls and NFE (velocity evaluations, "
-             "the network work) per episode; inference = policy seconds per episode where timed. Verdict: "
+             "the network work) per episode; inference = policy seconds per episode where timed"
+             f"{' (' + info['inference'] + ')' if info.get('inference') else ''}. Verdict: "
              f"`{a3_spec}` against the method, exact paired McNemar test, win/loss at p < 0.05. "
              f"Produced by `{produced_by}`.", ""]
     verdicts = {}
