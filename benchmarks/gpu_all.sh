@@ -194,15 +194,18 @@ baselines)
   ls "$WORK/baselines" | wc -l ;;
 perturbed)
   # The methods under each observation perturbation (PERTURBS, default "noise:0.005 stale:2 mask:0.1"):
-  # PERTURB_SPECS (the fixed grid, A³ and the baselines that need no model of their own) on the nominal
-  # tasks, 1000 episodes, untimed, one process per (perturbation, task, method), about PERTURB_JOBS
-  # (default 30) at once, and the same methods unperturbed (copied from main_table_gpu/ and
-  # baselines_gpu/: the same seed, so the same episodes; what is missing is run); then
-  # benchmarks/baselines.py --perturb none,P,…: baselines_P.md per perturbation and robustness.md.
+  # PERTURB_SPECS (the fixed grid, A³ and the baselines that need no model of their own) on
+  # PERTURB_TASKS (default the nominal tasks), 1000 episodes, untimed, one process per (perturbation,
+  # task, method), about PERTURB_JOBS (default 30) at once, and the same methods unperturbed (copied
+  # from main_table_gpu/ and baselines_gpu/: the same seed, so the same episodes; what is missing is
+  # run); then benchmarks/baselines.py --perturb none,P,…: baselines_P.md per perturbation and
+  # robustness.md. The cells of perturbed_gpu/ start the work folder, so a fresh machine runs only the
+  # new ones (e.g. PERTURB_TASKS="$TASKS" or more PERTURB_SPECS: the ablation rows).
   mkdir -p "$WORK/perturbed"
-  cp -n benchmarks/results/main_table_gpu/*__{fixed-grid,a3}.json "$WORK/perturbed/"
+  cp -n benchmarks/results/main_table_gpu/*__{fixed-grid,a3}.json benchmarks/results/perturbed_gpu/*__*.json "$WORK/perturbed/"
   PERTURB_SPECS=${PERTURB_SPECS:-"fixed-grid a3 ensemble autohorizon bid:weak=none a3:checks=invariance"}
-  for task in $NOMINAL; do
+  PERTURB_TASKS=${PERTURB_TASKS:-$NOMINAL}
+  for task in $PERTURB_TASKS; do
     for spec in $PERTURB_SPECS; do
       cp -n "benchmarks/results/baselines_gpu/${task}__${spec//[^A-Za-z0-9_.+-]/-}.json" "$WORK/perturbed/" 2>/dev/null
     done
@@ -210,15 +213,16 @@ perturbed)
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.02
   PERTURBS=${PERTURBS:-"noise:0.005 stale:2 mask:0.1"}
   for perturb in $PERTURBS; do
-    for task in $NOMINAL; do
+    for task in $PERTURB_TASKS; do
       while [ "$(jobs -r | wc -l)" -gt "${PERTURB_JOBS:-30}" ]; do sleep 10; pack; done
       evaluate_wave "$task" "$PERTURB_SPECS" perturbed "$perturb"
     done
   done
-  evaluate_wave "$NOMINAL" "$PERTURB_SPECS" perturbed
+  evaluate_wave "$PERTURB_TASKS" "$PERTURB_SPECS" perturbed
   wait_packing
   specs=$(echo "$PERTURB_SPECS" | tr ' ' '\n' | grep -vx fixed-grid | paste -sd,)
-  python3 benchmarks/baselines.py --out "$WORK/perturbed" --perturb "none,${PERTURBS// /,}" --specs "$specs" > /dev/null
+  python3 benchmarks/baselines.py --out "$WORK/perturbed" --perturb "none,${PERTURBS// /,}" --specs "$specs" \
+    --tasks "${PERTURB_TASKS// /,}" > /dev/null
   ls "$WORK/perturbed" | wc -l ;;
 latency)
   mkdir -p "$WORK/latency"

@@ -50,6 +50,7 @@ def test_fresh_noise_redraws_the_decision_and_bf16_computes_in_bf16():
     assert redraw > 1e-3 and 0 < rounding < redraw
 
 
+@pytest.mark.slow  # three A³ variants compiled on a bundled policy: ~25 s
 def test_along_expert_decides_the_same_states_with_each_variant():
     """On reach's bundled policy: 16-bit verification gives the reference's horizons, every row
     covers the same decisions, and the network work follows K·num_steps + 2H·verify_steps."""

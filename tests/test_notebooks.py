@@ -1,4 +1,4 @@
-"""The notebooks run from top to bottom (executed in CI), on this checkout's a3_jax."""
+"""The notebooks run from top to bottom (in CI; 03, the longest, with `-m slow`), on this checkout's a3_jax."""
 
 import os
 import pathlib
@@ -8,7 +8,9 @@ import pytest
 from nbclient import NotebookClient
 
 ROOT = pathlib.Path(__file__).parent.parent
-NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
+SLOW = {"03_horizon_over_time.ipynb"}  # seven A³ rollouts on five simulators: about 2 min on 2 cores
+NOTEBOOKS = [p if p.name not in SLOW else pytest.param(p, marks=pytest.mark.slow)
+             for p in sorted((ROOT / "notebooks").glob("*.ipynb"))]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)

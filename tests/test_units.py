@@ -167,6 +167,7 @@ def _comparable(path):
     return {**payload, "meta": meta}
 
 
+@pytest.mark.slow  # a driver process killed and rerun: ~45 s; in-process resuming is tested above
 def test_a_killed_run_resumes_to_the_results_of_an_uninterrupted_one(tmp_path):
     driver = tmp_path / "driver.py"
     driver.write_text(DRIVER.format(root=str(ROOT), tests=str(ROOT / "tests"), names=NAMES))
