@@ -30,9 +30,8 @@ import json
 from pathlib import Path
 
 from a3_jax.eval import plots, results, tables
+from a3_jax.eval.latency import LATENCY_JSON
 from a3_jax.eval.run import merged_meta, results_present, table_tasks
-
-LATENCY_JSON = "decision_latency.json"  # as benchmarks/decision_latency.py writes it
 
 SPECS = "a3,ensemble,autohorizon,bid:weak=none,a3:checks=invariance,a3:cluster_method=none,a3-released"
 
@@ -58,8 +57,7 @@ def main() -> None:
         parser.error(f"--a3 {args.a3!r} must be one of --specs")
     tasks = table_tasks(args.tasks)
     settings = ["" if p == "none" else p for p in (args.perturb or "none").split(",")]
-    latency = read_latency(out / LATENCY_JSON if args.latency is None else
-                           None if args.latency == "none" else Path(args.latency), args.latency is None)
+    latency = read_latency(args.latency, out)
     found = {}
     for perturb in settings:
         per_task, info = results_present(out, ["fixed-grid", *specs], tasks, perturb or None)
@@ -77,11 +75,15 @@ def main() -> None:
         write_robustness(out, found, args.a3)
 
 
-def read_latency(path: Path | None, optional: bool) -> dict | None:
-    """The contents of a `decision_latency.json` (None: no path, or an `optional` one that is absent)."""
-    if path is None or (optional and not path.exists()):
+def read_latency(given: str | None, out: Path) -> dict | None:
+    """The measured latencies `--latency` names: None for `none`, `out`'s `decision_latency.json`
+    when not given (None if it is absent), else the file given (SystemExit if it is absent)."""
+    if given == "none":
         return None
+    path = out / LATENCY_JSON if given is None else Path(given)
     if not path.exists():
+        if given is None:
+            return None
         raise SystemExit(f"--latency {path}: no such file (benchmarks/decision_latency.py writes it)")
     return json.loads(path.read_text())
 

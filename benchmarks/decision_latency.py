@@ -26,12 +26,10 @@ from pathlib import Path
 import jax
 
 from a3_jax import strategies
-from a3_jax.eval.latency import decision_latency
+from a3_jax.eval.latency import LATENCY_JSON, decision_latency
 from a3_jax.eval.run import results_present, table_tasks
 from a3_jax.eval.tasks import load_task
 from a3_jax.provenance import provenance
-
-LATENCY_JSON = "decision_latency.json"
 
 
 def pairs(out: Path, specs: list[str], tasks: list[str] | None) -> dict[tuple[str, str], str]:

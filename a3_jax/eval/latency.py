@@ -8,6 +8,10 @@ import numpy as np
 
 from a3_jax.frozen import Frozen
 
+LATENCY_JSON = "decision_latency.json"
+"""The file of a results folder holding its methods' decision latencies, measured apart from its
+untimed runs: `benchmarks/decision_latency.py` writes it, `benchmarks/baselines.py` reads it."""
+
 
 def decision_latency(strategy, params, obs, key: jax.Array, repeats: int = 20, delay: int = 0) -> float:
     """Median wall time in seconds of `strategy.plan` at batch 1 (compiled, warmed up, synced).
