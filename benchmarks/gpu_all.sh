@@ -200,18 +200,37 @@ perturbed)
   # from main_table_gpu/ and baselines_gpu/: the same seed, so the same episodes; what is missing is
   # run); then benchmarks/baselines.py --perturb none,P,…: baselines_P.md per perturbation and
   # robustness.md. The cells of perturbed_gpu/ start the work folder, so a fresh machine runs only the
-  # new ones (e.g. PERTURB_TASKS="$TASKS" or more PERTURB_SPECS: the ablation rows).
+  # new ones (e.g. PERTURB_TASKS="$TASKS" or more PERTURB_SPECS: the ablation rows, a3:max_horizon=5,
+  # whose unperturbed cells come from cap_gpu/).
   mkdir -p "$WORK/perturbed"
   cp -n benchmarks/results/main_table_gpu/*__{fixed-grid,a3}.json benchmarks/results/perturbed_gpu/*__*.json "$WORK/perturbed/"
+  cp -rn benchmarks/results/perturbed_gpu/*_policy "$WORK/perturbed/" 2>/dev/null
   PERTURB_SPECS=${PERTURB_SPECS:-"fixed-grid a3 ensemble autohorizon bid:weak=none a3:checks=invariance"}
   PERTURB_TASKS=${PERTURB_TASKS:-$NOMINAL}
   for task in $PERTURB_TASKS; do
     for spec in $PERTURB_SPECS; do
-      cp -n "benchmarks/results/baselines_gpu/${task}__${spec//[^A-Za-z0-9_.+-]/-}.json" "$WORK/perturbed/" 2>/dev/null
+      cp -n benchmarks/results/{baselines_gpu,cap_gpu}/"${task}__${spec//[^A-Za-z0-9_.+-]/-}.json" "$WORK/perturbed/" 2>/dev/null
     done
   done
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.02
   PERTURBS=${PERTURBS:-"noise:0.005 stale:2 mask:0.1"}
+  # The rules with models of their own on push, first (PERTURB_OWN=0 skips them): BID with its weak
+  # checkpoint, and MoH and AdaHorizon each on its model beside A³ and fixed:5 on that model, one
+  # process each into perturbed/<kind>_policy/ (benchmarks/paired.py --perturb P pairs them).
+  if [ "${PERTURB_OWN:-1}" = 1 ]; then
+    cp -n benchmarks/results/baselines_gpu/push__bid-weak-push_weak.json "$WORK/perturbed/"
+    for perturb in $PERTURBS; do
+      evaluate_wave push "bid:weak=push_weak" perturbed "$perturb"
+      for kind in moh adahorizon; do
+        name="push__${perturb//[^A-Za-z0-9_.+-]/-}__$kind+a3+fixed-5"
+        mkdir -p "$WORK/perturbed/${kind}_policy"
+        [ -f "$WORK/perturbed/${kind}_policy/$name.json" ] && continue
+        timeout "$(left $((END - 15)))" python3 -m a3_jax.cli eval --task push --policy "push_$kind" \
+          --strategy "$kind,a3,fixed:5" --episodes "$EVAL_EPISODES" --perturb "$perturb" --no-timing \
+          --out "$WORK/perturbed/${kind}_policy" > "$WORK/logs/perturbed_$name.log" 2>&1 &
+      done
+    done
+  fi
   for perturb in $PERTURBS; do
     for task in $PERTURB_TASKS; do
       while [ "$(jobs -r | wc -l)" -gt "${PERTURB_JOBS:-30}" ]; do sleep 10; pack; done

@@ -9,7 +9,7 @@ on a baseline's own model against that baseline's rule, where each was run into 
 
 Each `--method DIR STRATEGY` reads the strategy's row from DIR's results file of each task
 (`a3_jax.eval.run.paired_methods`; files of different episodes are refused); the first is the
-reference. Writes OUT.md and OUT.json (`a3_jax.eval.tables.paired_table`).
+reference; `--perturb P` pairs the runs under that observation perturbation. Writes OUT.md and OUT.json (`a3_jax.eval.tables.paired_table`).
 """
 
 import argparse
@@ -27,13 +27,16 @@ def main() -> None:
     parser.add_argument("--tasks", default=None,
                         help="comma-separated tasks in table order, mt10 for MetaWorld's ten (default: the "
                              "MJX suite's)")
+    parser.add_argument("--perturb", default=None,
+                        help="the observation perturbation of the runs to pair (a3 eval --perturb, e.g. "
+                             "noise:0.005; default: the unperturbed runs)")
     parser.add_argument("--out", required=True, help="path stem of the table (OUT.md, OUT.json)")
     args = parser.parse_args()
     if len(args.method) < 2:
         parser.error("give at least two --method")
     tasks = table_tasks(args.tasks)
     try:
-        per_task, info = paired_methods([tuple(m) for m in args.method], tasks)
+        per_task, info = paired_methods([tuple(m) for m in args.method], tasks, args.perturb)
     except ValueError as error:
         raise SystemExit(str(error)) from None
     if not per_task:

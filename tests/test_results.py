@@ -368,6 +368,24 @@ def test_paired_methods_join_runs_of_other_directories_and_refuse_other_episodes
     assert paired_methods([(tmp_path / "model", "a3"), (tmp_path / "none", "moh")], ["metaworld/reach-v3"])[0] == {}
 
 
+def test_paired_methods_pair_the_runs_of_one_perturbation(tmp_path):
+    from a3_jax.eval.run import paired_methods, results_name
+
+    def write(directory, specs, rows, perturb):
+        meta = {"task": "push", "seed": 0, "episodes": 2, "perturb": perturb}
+        results.write(tmp_path / directory / f"{results_name('push', specs, perturb)}.json", meta, rows, None)
+
+    write("model", ["moh", "a3"], [{"strategy": "moh", "outcomes": "10"}, {"strategy": "a3", "outcomes": "11"}],
+          "noise:0.005")
+    write("model", ["moh", "a3"], [{"strategy": "moh", "outcomes": "00"}, {"strategy": "a3", "outcomes": "01"}], None)
+    write("reference", ["a3"], [{"strategy": "a3", "outcomes": "01"}], "noise:0.005")
+    methods = [(tmp_path / "reference", "a3"), (tmp_path / "model", "moh"), (tmp_path / "model", "a3")]
+    per_task, info = paired_methods(methods, ["push"], "noise:0.005")
+    assert [r["outcomes"] for r in per_task["push"]] == ["01", "10", "11"]
+    assert info["tasks"]["push"]["perturb"] == "noise:0.005"
+    assert paired_methods(methods, ["push"])[0] == {}  # the reference has no unperturbed run
+
+
 def test_table_tasks_expand_mt10_and_split_lists():
     from a3_jax.eval.run import table_tasks
 

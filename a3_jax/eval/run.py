@@ -111,8 +111,8 @@ def _check_same_episodes(task: str, labels: list[str], metas: list[dict]) -> Non
                              + ", ".join(f"{label} {value}" for label, value in given) + ")")
 
 
-def paired_methods(methods: list[tuple[str, str]],
-                   tasks: list[str] | None = None) -> tuple[dict[str, list[dict]], dict]:
+def paired_methods(methods: list[tuple[str, str]], tasks: list[str] | None = None,
+                   perturb: str | None = None) -> tuple[dict[str, list[dict]], dict]:
     """Methods from several results directories on the same episodes, task by task, so that runs
     of different policies (a baseline's own model) can be tested pairwise.
 
@@ -120,13 +120,15 @@ def paired_methods(methods: list[tuple[str, str]],
       methods: `(directory, strategy)` pairs, the reference first; each row comes from the
         directory's file for that strategy (`results_present`).
       tasks: as in `results_present`.
+      perturb: the observation perturbation of the runs to pair (None: unperturbed), as in
+        `results_present`.
 
     Returns:
       `({task: [row, …] in the order of methods, each with "policy" from its file's meta}, info)`
       over the tasks every method has, info as in `results_present`. ValueError when two files of a
       task are not of the same episodes (their task, perturbation, seed or episode count differ).
     """
-    found = [results_present(directory, [spec], tasks) for directory, spec in methods]
+    found = [results_present(directory, [spec], tasks, perturb) for directory, spec in methods]
     per_task, metas, used = {}, {}, []
     for task in [t for t in found[0][0] if all(t in rows for rows, _ in found)]:
         task_metas = [info["tasks"][task] for _, info in found]
