@@ -326,13 +326,15 @@ determinism_cost)
 delay)
   # The cells already measured (benchmarks/results/delay_gpu/, 13 of 24 on 2026-12-24) start the work
   # folder, so a fresh machine runs only the missing ones (delay.py skips a finished (task, d)).
+  # DELAY_A3 (default a3) is delay.py's --a3: e.g. DELAY_A3=a3,a3:max_horizon=5 adds the end-position
+  # cap, every (task, d) then run anew with it (a file of other strategies is not a finished cell).
   mkdir -p "$WORK/delay"
   cp -n benchmarks/results/delay_gpu/*__*.json "$WORK/delay/" 2>/dev/null
   export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=0.03
   for task in pick_place stack peg_insert pick_place_dynamic stack_dynamic peg_insert_dynamic; do
     for d in 0 1 2 4; do
       timeout "$(left $((END - 30)))" python3 benchmarks/delay.py --tasks "$task" --delays "$d" --episodes "$EVAL_EPISODES" \
-        --no-timing --out "$WORK/delay" > "$WORK/logs/delay_${task}_$d.log" 2>&1 &
+        --a3 "${DELAY_A3:-a3}" --no-timing --out "$WORK/delay" > "$WORK/logs/delay_${task}_$d.log" 2>&1 &
     done
   done
   wait_packing
