@@ -89,15 +89,17 @@ train_all() {  # the bundled policies, one process each, in the background (MULT
     --no-progress --episodes "$EPISODES" --steps "$STEPS" --multi-steps $((2 * STEPS)) --batch-size "$BATCH" \
     --work /tmp/a3_train/multi --bundle-root "$WORK/checkpoints" > "$WORK/logs/train_multi.log" 2>&1 &
 }
-evaluate_wave() {  # evaluate_wave "TASK ..." "SPEC ..." [DIR] [PERTURB]: EVAL_EPISODES (1000) episodes into WORK/DIR (sweep), one process per task and spec, skipping done ones
-  local dir=${3:-sweep} perturb=${4:-} part=""
+evaluate_wave() {  # evaluate_wave "TASK ..." "SPEC ..." [DIR] [PERTURB] [POLICY]: EVAL_EPISODES (1000) episodes into WORK/DIR (sweep), one process per task and spec (A,B,…: one process for the group), on the task's policy or POLICY, skipping done ones
+  local dir=${3:-sweep} perturb=${4:-} policy=${5:-} part="" spec
   [ -n "$perturb" ] && part="${perturb//[^A-Za-z0-9_.+-]/-}__"
   for task in $1; do
     for spec in $2; do
-      local name="${task}__$part${spec//[^A-Za-z0-9_.+-]/-}"
+      local group=${spec//,/+}
+      local name="${task}__$part${group//[^A-Za-z0-9_.+-]/-}"
       [ -f "$WORK/$dir/$name.json" ] && continue
-      timeout "$(left $((END - 15)))" python3 -m a3_jax.cli eval --task "$task" --strategy "$spec" --episodes "$EVAL_EPISODES" \
-        ${perturb:+--perturb "$perturb"} --no-timing --out "$WORK/$dir" > "$WORK/logs/${dir}_$name.log" 2>&1 &
+      timeout "$(left $((END - 15)))" python3 -m a3_jax.cli eval --task "$task" ${policy:+--policy "$policy"} --strategy "$spec" \
+        --episodes "$EVAL_EPISODES" ${perturb:+--perturb "$perturb"} --no-timing --out "$WORK/$dir" \
+        > "$WORK/logs/${dir//\//_}_$name.log" 2>&1 &
     done
   done
 }
@@ -222,12 +224,7 @@ perturbed)
     for perturb in $PERTURBS; do
       evaluate_wave push "bid:weak=push_weak" perturbed "$perturb"
       for kind in moh adahorizon; do
-        name="push__${perturb//[^A-Za-z0-9_.+-]/-}__$kind+a3+fixed-5"
-        mkdir -p "$WORK/perturbed/${kind}_policy"
-        [ -f "$WORK/perturbed/${kind}_policy/$name.json" ] && continue
-        timeout "$(left $((END - 15)))" python3 -m a3_jax.cli eval --task push --policy "push_$kind" \
-          --strategy "$kind,a3,fixed:5" --episodes "$EVAL_EPISODES" --perturb "$perturb" --no-timing \
-          --out "$WORK/perturbed/${kind}_policy" > "$WORK/logs/perturbed_$name.log" 2>&1 &
+        evaluate_wave push "$kind,a3,fixed:5" "perturbed/${kind}_policy" "$perturb" "push_$kind"
       done
     done
   fi

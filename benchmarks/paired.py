@@ -9,7 +9,8 @@ on a baseline's own model against that baseline's rule, where each was run into 
 
 Each `--method DIR STRATEGY` reads the strategy's row from DIR's results file of each task
 (`a3_jax.eval.run.paired_methods`; files of different episodes are refused); the first is the
-reference; `--perturb P` pairs the runs under that observation perturbation. Writes OUT.md and OUT.json (`a3_jax.eval.tables.paired_table`).
+reference; `--perturb P` pairs the runs under that observation perturbation. Writes OUT.md and
+OUT.json (`a3_jax.eval.tables.paired_table`).
 """
 
 import argparse
