@@ -236,7 +236,7 @@ perturbed)
   done
   evaluate_wave "$PERTURB_TASKS" "$PERTURB_SPECS" perturbed
   wait_packing
-  specs=$(echo "$PERTURB_SPECS" | tr ' ' '\n' | grep -vx fixed-grid | paste -sd,)
+  specs=$(echo "a3 $PERTURB_SPECS" | tr ' ' '\n' | grep -vx fixed-grid | awk '!seen[$0]++' | paste -sd,)  # A³ the reference
   python3 benchmarks/baselines.py --out "$WORK/perturbed" --perturb "none,${PERTURBS// /,}" --specs "$specs" \
     --tasks "${PERTURB_TASKS// /,}" > /dev/null
   ls "$WORK/perturbed" | wc -l ;;
