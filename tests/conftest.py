@@ -60,3 +60,15 @@ def expert_rollout():
     64 scripted-expert episodes with distinct keys, followed by 16 repeating the first 16 keys.
     """
     return _expert_rollout
+
+
+# --- pytest-xdist (the README's `-n 2 --dist loadgroup`) -------------------------------------------
+EXPERT_ROLLOUT_FILES = {"test_envs.py", "test_experts.py"}  # the users of `expert_rollout`
+
+
+def pytest_collection_modifyitems(items):
+    """One xdist group a test file, so that one worker runs it and computes its fixtures once; the
+    files that share the expert rollouts (tens of seconds of MJX compilation a task) in one group."""
+    for item in items:
+        name = item.path.name
+        item.add_marker(pytest.mark.xdist_group("expert_rollouts" if name in EXPERT_ROLLOUT_FILES else name))
