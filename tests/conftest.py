@@ -1,4 +1,4 @@
-"""Test set-up: CPU only, and the XLA:CPU flags that keep batched MJX from hanging."""
+"""Test set-up: CPU only, the XLA:CPU flags that keep batched MJX from hanging, and the xdist groups."""
 
 import os
 
