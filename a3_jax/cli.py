@@ -332,8 +332,31 @@ def _interruptible(call):
     return outcome["value"]
 
 
+DELAY_NOTE = ("a3 eval: note: under --delay, A³ with its end position capped at the policy's default horizon "
+              "(a3:max_horizon=L) did at least as well as uncapped A³ in every cell measured (docs/eval.md, "
+              "\"Inference delay\"); a3:max_horizon=none keeps A³ uncapped without this note")
+
+
+def _uncapped_a3(names: list[str]) -> list[str]:
+    """The A³ names among `names` (`ablation` included) that leave the end position uncapped without
+    saying so (`a3:max_horizon=none` says so); names that do not parse are left to the evaluation."""
+    from a3_jax.strategies import spec  # noqa: PLC0415
+
+    def uncapped(name: str) -> bool:
+        if name == "ablation":
+            return True
+        try:
+            return spec._kind(name) == "a3" and "max_horizon=" not in name and spec.a3_config(name).max_horizon is None
+        except ValueError:
+            return False
+
+    return [name for name in names if uncapped(name)]
+
+
 def _eval(args: argparse.Namespace) -> int:
     tasks = args.task.split(",")
+    if args.delay and _uncapped_a3(args.strategy.split(",")):
+        print(DELAY_NOTE, file=sys.stderr)
     metaworld = [t == MT10_NAME or t.startswith(METAWORLD_PREFIX) for t in tasks]
     if any(metaworld):
         if not all(metaworld):

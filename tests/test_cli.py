@@ -67,6 +67,25 @@ def test_eval_runs_several_tasks_one_file_each_after_checking_every_name(tmp_pat
     assert ran == []
 
 
+def test_eval_under_delay_notes_the_cap_for_uncapped_a3_only(tmp_path, capsys, monkeypatch):
+    """Under --delay, an A³ name without an end-position cap gets one stderr note pointing at
+    `a3:max_horizon=L` (docs/eval.md, "Inference delay"); a capped or explicitly uncapped A³, other
+    strategies, or no delay get none; the run itself is unchanged."""
+    ran = []
+    monkeypatch.setattr(run, "evaluate_task", lambda task, specs, **kwargs: ran.append((specs, kwargs["delay"]))
+                        or tmp_path / f"{task}.json")
+    for strategies, delay, noted in (("a3,fixed:5", "2", True), ("ablation", "1", True),
+                                     ("a3-released,rtc:5", "4", True), ("a3:max_horizon=5,rtc:5", "2", False),
+                                     ("a3:max_horizon=none", "2", False), ("fixed:5,rtc:5", "2", False),
+                                     ("a3,fixed:5", "0", False)):
+        assert cli.main(["eval", "--task", "pick_place", "--strategy", strategies, "--delay", delay,
+                         "--out", str(tmp_path)]) == 0
+        err = capsys.readouterr().err
+        assert (cli.DELAY_NOTE in err) == noted, (strategies, delay, err)
+        assert err.count("a3:max_horizon=L") == int(noted)
+        assert ran.pop() == (strategies.split(","), int(delay))
+
+
 def test_demo_runs_several_tasks_one_file_each_after_checking_every_name(tmp_path, capsys, monkeypatch):
     """`a3 demo --task a,b`: A³ and the grid on each task in turn, each file's plots drawn; a bad
     name among them stops the demo before the first task runs."""
