@@ -346,9 +346,10 @@ def _uncapped_a3(names: list[str]) -> list[str]:
         if name == "ablation":
             return True
         try:
-            return spec._kind(name) == "a3" and "max_horizon=" not in name and spec.a3_config(name).max_horizon is None
-        except ValueError:
+            config = spec.a3_config(name)
+        except ValueError:  # not an A³ name
             return False
+        return config.max_horizon is None and "max_horizon=" not in name
 
     return [name for name in names if uncapped(name)]
 
