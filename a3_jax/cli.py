@@ -337,26 +337,26 @@ DELAY_NOTE = ("a3 eval: note: under --delay, A³ with its end position capped at
               "\"Inference delay\"); a3:max_horizon=none keeps A³ uncapped without this note")
 
 
-def _uncapped_a3(names: list[str]) -> list[str]:
-    """The A³ names among `names` (`ablation` included) that leave the end position uncapped without
-    saying so (`a3:max_horizon=none` says so); names that do not parse are left to the evaluation."""
+def _any_uncapped_a3(names: list[str]) -> bool:
+    """Whether an A³ name among `names` (`ablation`'s rows included) leaves the end position uncapped
+    without saying so (`a3:max_horizon=none` says so); names that do not parse are left to the evaluation."""
     from a3_jax.strategies import spec  # noqa: PLC0415
 
     def uncapped(name: str) -> bool:
         if name == "ablation":
-            return True
+            return any(uncapped(row) for row in spec.ABLATION)
         try:
             config = spec.a3_config(name)
         except ValueError:  # not an A³ name
             return False
         return config.max_horizon is None and "max_horizon=" not in name
 
-    return [name for name in names if uncapped(name)]
+    return any(uncapped(name) for name in names)
 
 
 def _eval(args: argparse.Namespace) -> int:
     tasks = args.task.split(",")
-    if args.delay and _uncapped_a3(args.strategy.split(",")):
+    if args.delay and _any_uncapped_a3(args.strategy.split(",")):
         print(DELAY_NOTE, file=sys.stderr)
     metaworld = [t == MT10_NAME or t.startswith(METAWORLD_PREFIX) for t in tasks]
     if any(metaworld):
