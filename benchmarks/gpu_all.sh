@@ -26,6 +26,10 @@
 #   latency     timed, the device to itself: each (policy, method) pair's decision latency at batch 1 of
 #               the baselines table (BASELINE_SPECS on the nominal tasks' policies, benchmarks/decision_latency.py),
 #               for baselines.py's inference column (decision_latency.json; copy it beside the tables).
+#   fused       timed, the device to itself: the fused Pallas blocks (ModelConfig.fused_blocks) against
+#               the XLA ones: their error and the bundled push policy's decisions (fused_blocks.py check),
+#               the batched velocity under tile settings (fused_blocks.py time), then commit and the
+#               plain sample beside the straight-line XLA blocks (perf.py, H = 10, 20, 50, perf_fused.json).
 #   torch       timed: its PyTorch peer (benchmarks/torch_reference.py: eager, torch.compile, CUDA
 #               graphs; needs torch on the machine), then perf.md joining both.
 # The timed phases add to the results files (--merge: same device kept, another device starts a new
@@ -49,8 +53,8 @@
 # returns few files and refuses names with '+', which results files have); unpack it here and
 # rebuild the tables with main_table.py --table-only / ablation.py --tasks "" --out DIR.
 source benchmarks/gpu_env.sh
-PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|loop|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|latency|perf|torch|delay|moh OUT [SECONDS]}
-OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|loop|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|latency|perf|torch|delay|moh OUT [SECONDS]}
+PHASE=${1:?usage: gpu_all.sh train|paper|tables|throughput|loop|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|latency|perf|fused|torch|delay|moh OUT [SECONDS]}
+OUT=${2:?usage: gpu_all.sh train|paper|tables|throughput|loop|scale|ablation|sweep|determinism|determinism_cost|baselines|perturbed|latency|perf|fused|torch|delay|moh OUT [SECONDS]}
 END=$((SECONDS + ${3:-560}))
 WORK=/tmp/a3_gpu_results
 SIZES="1 8 64 512 4096 16384 32768"
@@ -269,6 +273,17 @@ perf)
     --out "$WORK/perf.json" > "$WORK/logs/perf_slice_fusion.log" 2>&1
   python3 benchmarks/perf.py report --out "$WORK/perf.json" > /dev/null
   tail -n 20 "$WORK"/logs/perf_*.log ;;
+fused)
+  timeout "$(left $((END - 420)))" python3 benchmarks/fused_blocks.py check --out "$WORK/fused_check.json" \
+    > "$WORK/logs/fused_check.log" 2>&1
+  pack
+  timeout "$(left $((END - 300)))" python3 benchmarks/fused_blocks.py time --out "$WORK/fused_time.json" \
+    > "$WORK/logs/fused_time.log" 2>&1
+  pack
+  timeout "$(left $((END - 10)))" python3 benchmarks/perf.py measure --label default --merge --horizons ${PERF_HORIZONS:-10,20,50} \
+    --variants unroll_depth_cast,fused_cast --out "$WORK/perf_fused.json" > "$WORK/logs/perf_fused.log" 2>&1
+  pack
+  tail -n 12 "$WORK"/logs/fused_*.log "$WORK/logs/perf_fused.log" ;;
 torch)
   # The PyTorch peer (needs torch on the machine), then the report joining it to the perf phase's file.
   # TORCH_SCOPE=decision TORCH_MODES=… compiles the whole decision too (its inductor build had not

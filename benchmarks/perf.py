@@ -45,12 +45,14 @@ from a3_jax.models import cost
 from a3_jax.provenance import provenance
 from a3_jax.sample import sample_chunks
 
-VARIANTS = {"scan": (False, False, False, "einsum"), "unroll_euler": (True, False, False, "einsum"),
-            "unroll_depth": (False, True, False, "einsum"), "unroll_both": (True, True, False, "einsum"),
-            "cast": (False, False, True, "einsum"), "unroll_depth_cast": (False, True, True, "einsum"),
-            "unroll_depth_cast_cudnn": (False, True, True, "cudnn")}
+VARIANTS = {"scan": (False, False, False, "einsum", False), "unroll_euler": (True, False, False, "einsum", False),
+            "unroll_depth": (False, True, False, "einsum", False), "unroll_both": (True, True, False, "einsum", False),
+            "cast": (False, False, True, "einsum", False), "unroll_depth_cast": (False, True, True, "einsum", False),
+            "unroll_depth_cast_cudnn": (False, True, True, "cudnn", False),
+            "fused_cast": (False, False, True, "einsum", True)}
 """Compile variants: name → (A3Config.unroll: the Euler loops, ModelConfig.unroll_depth, the weights
-stored in the computation dtype by `models.compute_params`, ModelConfig.attention)."""
+stored in the computation dtype by `models.compute_params`, ModelConfig.attention,
+ModelConfig.fused_blocks: the blocks as Pallas kernels, `a3_jax.models.fused`)."""
 
 
 def median_ms(fn, args_for, repeats: int, warmup: int = 3) -> float:
@@ -147,9 +149,9 @@ def floor_ms(work: dict, rates: dict, num_steps: int, verify_steps: int) -> floa
 
 def measure_variant(preset: str, horizon: int, k: int, variant: str, repeats: int, profile: bool) -> dict:
     """One row: compile, cost, latency and profile of `commit` and the plain sample for one variant."""
-    unroll_euler, unroll_depth, cast, attention = VARIANTS[variant]
+    unroll_euler, unroll_depth, cast, attention, fused_blocks = VARIANTS[variant]
     config = models.preset(preset, horizon=horizon, action_dim=7, obs_dim=32, num_tasks=1,
-                           unroll_depth=unroll_depth, attention=attention)
+                           unroll_depth=unroll_depth, attention=attention, fused_blocks=fused_blocks)
     policy, params = models.make_policy(config), models.init_params(config, jax.random.key(0))
     if cast:
         params = models.compute_params(policy, params)
@@ -168,7 +170,7 @@ def measure_variant(preset: str, horizon: int, k: int, variant: str, repeats: in
     programs = {"commit": lambda o, kk: commit(params, o, kk, policy=policy, config=a3), "plain": plain,
                 "k_samples": lambda o, kk: samples(o, kk, k)}
     row = {"variant": variant, "unroll_euler": unroll_euler, "unroll_depth": unroll_depth,
-           "cast_weights": cast, "attention": attention, "preset": preset,
+           "cast_weights": cast, "attention": attention, "fused_blocks": fused_blocks, "preset": preset,
            "dtype": config.dtype, "horizon": horizon, "num_samples": k, "num_steps": a3.num_steps,
            "verify_steps": a3.verify_steps, "repeats": repeats, "parameters": models.num_parameters(params),
            **{f"work_{key}": value for key, value in workload(config, a3).items()}}

@@ -49,6 +49,12 @@ class ModelConfig:
       attention: one of `ATTENTIONS`, how the blocks compute attention (the same function; the
         attention maps `ActionExpert.attention` returns are always the explicit ones). A compile
         choice too.
+      fused_blocks: compute the blocks of a batched velocity call (vmapped over chunks that share
+        one context and flow time: A³'s K samples and 2H verification queries) with
+        `a3_jax.models.fused`'s Pallas kernels, five a block instead of about twenty XLA ones (the
+        same function to the computation dtype's rounding). Inference only (no derivatives); an
+        unbatched call, another batching, a quantised verifier or a Mixture-of-Horizons model run
+        the ordinary blocks. A compile choice too.
 
     The options default to off, and `to_dict` leaves out every option at its default, so the
     configs of models without them read and compare exactly as they did before the fields existed.
@@ -70,6 +76,7 @@ class ModelConfig:
     action_bin_range: float = 3.0
     unroll_depth: bool = False
     attention: str = "einsum"
+    fused_blocks: bool = False
 
     @property
     def head_dim(self) -> int:
@@ -110,7 +117,7 @@ class ModelConfig:
         if self.attention == "cudnn" and self.dtype == "float32":
             raise ValueError("ModelConfig.attention='cudnn' needs a 16-bit dtype (bfloat16 or float16); "
                              "cuDNN's fused attention does not take float32")
-        for name in ("pad_obs", "unroll_depth"):
+        for name in ("pad_obs", "unroll_depth", "fused_blocks"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"ModelConfig.{name} must be true or false, got {getattr(self, name)!r}")
         horizons = self.horizons
@@ -156,7 +163,7 @@ class ModelConfig:
 
 
 OPTIONAL = {"pad_obs": False, "horizons": (), "action_bins": 0, "action_bin_range": 3.0, "unroll_depth": False,
-            "attention": "einsum"}
+            "attention": "einsum", "fused_blocks": False}
 """Fields `to_dict` leaves out at these defaults (and `from_dict` takes as absent)."""
 
 

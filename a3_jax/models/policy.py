@@ -48,13 +48,14 @@ def _expert(policy: FlaxPolicy, what: str) -> ActionExpert:
 
 
 def with_compute(policy: FlaxPolicy, *, dtype: str | None = None, unroll_depth: bool | None = None,
-                 attention: str | None = None) -> FlaxPolicy:
+                 attention: str | None = None, fused_blocks: bool | None = None) -> FlaxPolicy:
     """`policy` (the reference action expert's) computed differently, the same parameters (stored
     float32), mode scale, default horizon and capabilities: in `dtype` (one of `ModelConfig`'s
     `DTYPES`), with its blocks compiled as straight-line code (`unroll_depth=True`: on an H200 the
     large preset's `commit` took 6.74 ms instead of 8.49 at the same compile time,
-    docs/performance.md), and/or with another attention kernel (`attention`, one of `ATTENTIONS`,
-    e.g. `"cudnn"` on an NVIDIA GPU). None keeps the policy's own setting.
+    docs/performance.md), with another attention kernel (`attention`, one of `ATTENTIONS`,
+    e.g. `"cudnn"` on an NVIDIA GPU), and/or with the batched velocity's blocks as Pallas kernels
+    (`fused_blocks=True`, `a3_jax.models.fused`; inference only). None keeps the policy's own setting.
 
     Raises:
       ValueError: `policy` is not one of the reference action expert, or `dtype` or `attention` is
@@ -62,7 +63,8 @@ def with_compute(policy: FlaxPolicy, *, dtype: str | None = None, unroll_depth: 
     """
     module = _expert(policy, "another computation")
     changes = {name: value for name, value in (("dtype", dtype), ("unroll_depth", unroll_depth),
-                                               ("attention", attention)) if value is not None}
+                                               ("attention", attention), ("fused_blocks", fused_blocks))
+               if value is not None}
     config = dataclasses.replace(module.config, **changes)
     config.validate()
     return dataclasses.replace(policy, module=module.clone(config=config))

@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 
 from a3_jax import quantize
-from a3_jax.models import bins
+from a3_jax.models import bins, fused
 from a3_jax.models.config import ModelConfig
 
 Array = jax.Array
@@ -164,6 +164,24 @@ class ActionBlock(nn.Module):
         return x + gate_m * h, logits
 
 
+def block_stack(config: ModelConfig, quant_bits: int = 0, **module_kwargs) -> nn.Module:
+    """The `depth` blocks as one module: `ActionBlock` scanned over depth (weights stacked on a
+    leading axis), straight-line code with `config.unroll_depth`; `module_kwargs` (`parent`) go to
+    the module."""
+    return nn.scan(ActionBlock, variable_axes={"params": 0}, split_rngs={"params": True},
+                   in_axes=(0, 0, nn.broadcast, nn.broadcast), length=config.depth,
+                   unroll=config.depth if config.unroll_depth else 1)(config, quant_bits, **module_kwargs)
+
+
+def reference_blocks(config: ModelConfig, weights: Any, x: Array, prefix_k: Array, prefix_v: Array,
+                     modulation: Array) -> Array:
+    """The block stack of one chunk as a function of its weights (`params["blocks"]`): tokens
+    `(H, D)`, the context's keys and values `(depth, S, heads, hd)`, the time modulation `(6, D)`
+    → `(H, D)`; what `fused` checks its kernels against and falls back to."""
+    return block_stack(config, parent=None).apply({"params": weights}, x, prefix_k, prefix_v, modulation,
+                                                     None)[0]
+
+
 class ActionExpert(nn.Module):
     """The reference action expert; methods `encode`, `velocity`, `attention` (see module doc).
 
@@ -205,10 +223,7 @@ class ActionExpert(nn.Module):
         self.time_hidden = nn.Dense(cfg.width, dtype=dtype, dot_general=dot)
         self.time_modulation = nn.Dense(6 * cfg.width, kernel_init=nn.initializers.zeros, dot_general=dot)
         self.final_modulation = nn.Dense(2 * cfg.width, kernel_init=nn.initializers.zeros, dot_general=dot)
-        self.blocks = nn.scan(ActionBlock, variable_axes={"params": 0},
-                              split_rngs={"params": True},
-                              in_axes=(0, 0, nn.broadcast, nn.broadcast), length=cfg.depth,
-                              unroll=cfg.depth if cfg.unroll_depth else 1)(cfg, self.quant_bits)
+        self.blocks = block_stack(cfg, self.quant_bits)
         self.final_norm = nn.LayerNorm(use_scale=False, use_bias=False, dtype=dtype)
         self.action_out = nn.Dense(cfg.action_dim, dtype=jnp.float32, dot_general=dot)
         if cfg.horizons:
@@ -270,10 +285,12 @@ class ActionExpert(nn.Module):
         tokens = jnp.concatenate([tokens, self.task_embedding(task[None])], axis=0)
         return self.prefix_norm(tokens + self.prefix_position)
 
-    def _features(self, ctx: Context, x_t: Array, t: Array,
-                  key_mask: Array | None = None) -> tuple[Array, Array]:
+    def _features(self, ctx: Context, x_t: Array, t: Array, key_mask: Array | None = None,
+                  fused_ok: bool = False) -> tuple[Array, Array | None]:
         """The action tokens' final features `(H, width)` (what `action_out` reads) and the last
-        block's attention logits `(heads, H, S + H)`; `key_mask` as in `ActionBlock`."""
+        block's attention logits `(heads, H, S + H)`; `key_mask` as in `ActionBlock`. With
+        `fused_ok` and `ModelConfig.fused_blocks` (not quantised), the blocks run as
+        `fused.fused_blocks` and the logits are None."""
         cfg = self.config
         if x_t.shape != (cfg.horizon, cfg.action_dim):
             raise ValueError(f"x_t must be (H, A) = {(cfg.horizon, cfg.action_dim)}, got {x_t.shape}"
@@ -283,14 +300,20 @@ class ActionExpert(nn.Module):
         c = nn.swish(self.time_in(time_embedding(t, cfg.width)))
         c = nn.swish(self.time_hidden(c)).astype(jnp.float32)
         modulation = self.time_modulation(c).reshape(6, cfg.width)
-        x, logits = self.blocks(x, ctx.keys, ctx.values, modulation, key_mask)  # (depth, heads, H, S+H)
+        if fused_ok and cfg.fused_blocks and not self.quant_bits and not self.is_initializing():
+            x = fused.fused_blocks(cfg)(self.variables["params"]["blocks"], x, ctx.keys, ctx.values,
+                                        modulation)
+            last_logits = None
+        else:
+            x, logits = self.blocks(x, ctx.keys, ctx.values, modulation, key_mask)  # (depth, heads, H, S+H)
+            last_logits = logits[-1]
         shift, scale = self.final_modulation(c).reshape(2, cfg.width).astype(dtype)
-        return _modulate(self.final_norm(x), shift, scale), logits[-1]
+        return _modulate(self.final_norm(x), shift, scale), last_logits
 
-    def _forward(self, ctx: Context, x_t: Array, t: Array) -> tuple[Array, Array]:
+    def _forward(self, ctx: Context, x_t: Array, t: Array, fused_ok: bool = False) -> tuple[Array, Array | None]:
         """Velocity `(H, A)` float32 of the whole chunk (no horizon mask) and the last block's
-        attention logits `(heads, H, S + H)`."""
-        x, logits = self._features(ctx, x_t, t)
+        attention logits `(heads, H, S + H)` (None with `fused_ok`, see `_features`)."""
+        x, logits = self._features(ctx, x_t, t, fused_ok=fused_ok)
         return self.action_out(x).astype(jnp.float32), logits
 
     def velocity(self, ctx: Context, x_t: Array, t: Array) -> Array:
@@ -307,7 +330,7 @@ class ActionExpert(nn.Module):
         if self.config.horizons:
             velocities, gates = self.horizon_velocities(ctx, x_t, t)
             return jnp.sum(gates.T[..., None] * velocities, axis=0)
-        return self._forward(ctx, x_t, t)[0]
+        return self._forward(ctx, x_t, t, fused_ok=True)[0]
 
     def horizon_velocities(self, ctx: Context, x_t: Array, t: Array) -> tuple[Array, Array]:
         """The Mixture-of-Horizons branches (a model with `ModelConfig.horizons` only) at the noisy

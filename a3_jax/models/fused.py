@@ -1,0 +1,293 @@
+"""The action expert's blocks as five Pallas kernels each, for a batch of chunks on one context.
+
+Why: at batch 1–200 chunks a block is about twenty small XLA kernels (layer norm, modulation, the
+four products, the prefix-key concatenation, softmax, bias, GELU, gates, residuals), and on a GPU
+an A³ decision is ~2600 of them back to back (docs/performance.md). Here each block is
+
+1. `norm_matmul`: layer norm, the adaLN shift and scale, the QKV product and its bias;
+2. `attention`: one program per (chunk, head) attends its action queries to the padded prefix
+   keys and to the chunk's own action keys (one softmax over both, no concatenation);
+3. `matmul_residual`: the output projection, its bias, the attention gate and the residual;
+4. `norm_matmul`: layer norm, shift and scale, the MLP's first product, its bias and GELU;
+5. `matmul_residual`: the MLP's second product, bias, gate and residual.
+
+The same function as `transformer.ActionBlock` (the einsum path, no key mask, no quantisation), in
+the same computation dtype; intermediate sums are float32 (a layer norm's statistics, each product's
+accumulator, the softmax), where the reference rounds some of them to the computation dtype, so
+bfloat16 outputs agree to bfloat16 rounding, float32 ones to ~1e-6.
+
+When it applies: `fused_blocks(config)` returns the per-chunk block stack
+`(weights, x (H, D), prefix_k, prefix_v, modulation (6, D)) -> x (H, D)` with a custom batching
+rule. Under `jax.vmap` over the chunks alone, the context, the time modulation and the weights
+shared (how `flow.sample` and `verify.reverify` call the velocity), the batch runs through the
+kernels; any other batching (an evaluation's environments, each with its own context) and the
+unbatched call run `transformer.reference_blocks`, the Flax block stack. Inference only: the kernels have no
+derivative rule (training keeps `ModelConfig.fused_blocks` off).
+
+On a GPU the kernels compile through Triton; elsewhere they run in Pallas's interpreter (the same
+kernel code, as XLA operations), which is how the CPU tests check them.
+"""
+
+import functools
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+from jax.experimental import pallas as pl
+
+from a3_jax.models.config import ModelConfig
+
+Array = jax.Array
+
+MIN_TOKENS = 16
+"""Rows a chunk's tokens (and the prefix's) are padded to, at least: Triton's dot needs 16."""
+MAX_BLOCK_ROWS = 64
+"""The largest row tile of the matrix kernels (batch · padded tokens rows in all)."""
+MIN_PROGRAMS = 128
+"""The matrix kernels halve their column tile (down to 32) until the grid has this many programs
+(about one per multiprocessor of an H100), so the small batches still stream the weights from
+every multiprocessor."""
+NUM_WARPS = 4
+"""Warps per Triton program."""
+LN_EPS = 1e-6
+"""Flax LayerNorm's ε, the reference's."""
+
+
+def _padded(n: int) -> int:
+    return max(MIN_TOKENS, pl.next_power_of_2(n))
+
+
+def _chunk(width: int) -> int:
+    """The column chunk the kernels walk a row of `width` in: the largest power of two ≤ 256
+    dividing it (Triton loads power-of-two tiles)."""
+    return min(256, width & -width)
+
+
+def _tiles(rows: int, cols: int) -> tuple[int, int]:
+    """`(block_rows, block_cols)` of a product with `rows` × `cols` outputs (see `MIN_PROGRAMS`)."""
+    block_rows = min(MAX_BLOCK_ROWS, rows & -rows)
+    block_cols = min(128, cols & -cols)
+    while block_cols > 32 and (rows // block_rows) * (cols // block_cols) < MIN_PROGRAMS:
+        block_cols //= 2
+    return block_rows, block_cols
+
+
+def _interpret() -> bool:
+    return jax.default_backend() != "gpu"
+
+
+def _compiler_params():
+    if _interpret():
+        return None
+    from jax.experimental.pallas import triton as plgpu
+    return plgpu.CompilerParams(num_warps=NUM_WARPS)
+
+
+def _norm_matmul_kernel(x_ref, shift_ref, scale_ref, w_ref, b_ref, o_ref, *, chunk: int, gelu: bool):
+    """`o = act((LN(x) · (1 + scale) + shift) @ w + b)` for one `(rows, cols)` tile; x `(rows, D)`."""
+    width = x_ref.shape[-1]
+    steps = width // chunk
+
+    def stats(i, carry):
+        total, squares = carry
+        xc = x_ref[:, pl.ds(i * chunk, chunk)].astype(jnp.float32)
+        return total + jnp.sum(xc, axis=1), squares + jnp.sum(xc * xc, axis=1)
+
+    zero = jnp.zeros((x_ref.shape[0],), jnp.float32)
+    total, squares = jax.lax.fori_loop(0, steps, stats, (zero, zero))
+    mean = total / width
+    rstd = jax.lax.rsqrt(jnp.maximum(squares / width - mean * mean, 0.0) + LN_EPS)
+
+    def product(i, acc):
+        cols = pl.ds(i * chunk, chunk)
+        xc = x_ref[:, cols].astype(jnp.float32)
+        h = (xc - mean[:, None]) * rstd[:, None]
+        h = h * (1.0 + scale_ref[:, cols].astype(jnp.float32)) + shift_ref[:, cols].astype(jnp.float32)
+        return acc + jnp.dot(h.astype(w_ref.dtype), w_ref[cols, :], preferred_element_type=jnp.float32)
+
+    acc = jax.lax.fori_loop(0, steps, product, jnp.zeros(o_ref.shape, jnp.float32))
+    acc = acc + b_ref[...].astype(jnp.float32)
+    if gelu:  # flax's nn.gelu (tanh approximation)
+        acc = 0.5 * acc * (1.0 + jnp.tanh(0.7978845608028654 * (acc + 0.044715 * acc * acc * acc)))
+    o_ref[...] = acc.astype(o_ref.dtype)
+
+
+def _matmul_residual_kernel(a_ref, w_ref, b_ref, gate_ref, x_ref, o_ref, *, chunk: int):
+    """`o = x + gate · (a @ w + b)` for one `(rows, cols)` tile; a `(rows, K)`."""
+
+    def product(i, acc):
+        rows = pl.ds(i * chunk, chunk)
+        return acc + jnp.dot(a_ref[:, rows], w_ref[rows, :], preferred_element_type=jnp.float32)
+
+    acc = jax.lax.fori_loop(0, a_ref.shape[-1] // chunk, product, jnp.zeros(o_ref.shape, jnp.float32))
+    out = x_ref[...].astype(jnp.float32) + gate_ref[...].astype(jnp.float32) * (
+        acc + b_ref[...].astype(jnp.float32))
+    o_ref[...] = out.astype(o_ref.dtype)
+
+
+def _attention_kernel(q_ref, k_ref, v_ref, pk_ref, pv_ref, o_ref, *, tokens: int, prefix: int):
+    """One chunk's one head: its (padded) action queries over the prefix keys and its own action
+    keys, one softmax over both; padded keys (≥ `prefix` of the prefix, ≥ `tokens` of the actions)
+    are masked."""
+    q = q_ref[...]
+    scale = 1.0 / float(q.shape[-1]) ** 0.5
+    to_prefix = jnp.dot(q, pk_ref[...].T, preferred_element_type=jnp.float32) * scale
+    to_actions = jnp.dot(q, k_ref[...].T, preferred_element_type=jnp.float32) * scale
+    to_prefix = jnp.where(jnp.arange(pk_ref.shape[0])[None, :] < prefix, to_prefix, -jnp.inf)
+    to_actions = jnp.where(jnp.arange(k_ref.shape[0])[None, :] < tokens, to_actions, -jnp.inf)
+    top = jnp.maximum(jnp.max(to_prefix, axis=1), jnp.max(to_actions, axis=1))[:, None]
+    p_prefix, p_actions = jnp.exp(to_prefix - top), jnp.exp(to_actions - top)
+    total = jnp.sum(p_prefix, axis=1) + jnp.sum(p_actions, axis=1)
+    dtype = v_ref.dtype
+    out = (jnp.dot(p_prefix.astype(dtype), pv_ref[...], preferred_element_type=jnp.float32)
+           + jnp.dot(p_actions.astype(dtype), v_ref[...], preferred_element_type=jnp.float32))
+    o_ref[...] = (out / total[:, None]).astype(o_ref.dtype)
+
+
+def _norm_matmul(x: Array, mods: Array, shift: int, w: Array, b: Array, layer: int, gelu: bool) -> Array:
+    """`x (M, D)`, `mods (depth, 6, D)` (rows `shift`, `shift + 1`: shift and scale), `w (depth, D, N)`,
+    `b (depth, 1, N)` → `(M, N)` in x's dtype."""
+    rows, width = x.shape
+    cols = w.shape[-1]
+    block_rows, block_cols = _tiles(rows, cols)
+    return pl.pallas_call(
+        functools.partial(_norm_matmul_kernel, chunk=_chunk(width), gelu=gelu),
+        grid=(rows // block_rows, cols // block_cols),
+        in_specs=[pl.BlockSpec((block_rows, width), lambda i, j: (i, 0)),
+                  pl.BlockSpec((None, 1, width), lambda i, j: (layer, shift, 0)),
+                  pl.BlockSpec((None, 1, width), lambda i, j: (layer, shift + 1, 0)),
+                  pl.BlockSpec((None, width, block_cols), lambda i, j: (layer, 0, j)),
+                  pl.BlockSpec((None, 1, block_cols), lambda i, j: (layer, 0, j))],
+        out_specs=pl.BlockSpec((block_rows, block_cols), lambda i, j: (i, j)),
+        out_shape=jax.ShapeDtypeStruct((rows, cols), x.dtype),
+        compiler_params=_compiler_params(), interpret=_interpret(), name="norm_matmul",
+    )(x, mods, mods, w, b)
+
+
+def _matmul_residual(a: Array, w: Array, b: Array, mods: Array, gate: int, x: Array, layer: int) -> Array:
+    """`x + mods[layer, gate] · (a @ w[layer] + b[layer])`: a `(M, K)`, w `(depth, K, D)`, x `(M, D)`."""
+    rows, inner = a.shape
+    cols = w.shape[-1]
+    block_rows, block_cols = _tiles(rows, cols)
+    return pl.pallas_call(
+        functools.partial(_matmul_residual_kernel, chunk=_chunk(inner)),
+        grid=(rows // block_rows, cols // block_cols),
+        in_specs=[pl.BlockSpec((block_rows, inner), lambda i, j: (i, 0)),
+                  pl.BlockSpec((None, inner, block_cols), lambda i, j: (layer, 0, j)),
+                  pl.BlockSpec((None, 1, block_cols), lambda i, j: (layer, 0, j)),
+                  pl.BlockSpec((None, 1, block_cols), lambda i, j: (layer, gate, j)),
+                  pl.BlockSpec((block_rows, block_cols), lambda i, j: (i, j))],
+        out_specs=pl.BlockSpec((block_rows, block_cols), lambda i, j: (i, j)),
+        out_shape=jax.ShapeDtypeStruct(x.shape, x.dtype),
+        compiler_params=_compiler_params(), interpret=_interpret(), name="matmul_residual",
+    )(a, w, b, mods, x)
+
+
+def _attention(qkv: Array, prefix_k: Array, prefix_v: Array, layer: int, tokens: int, prefix: int) -> Array:
+    """qkv `(B, T, 3, heads, hd)` (T padded tokens), prefix keys and values `(depth, S', heads, hd)`
+    (S' padded) → the attended values `(B, T, heads, hd)`."""
+    batch, padded, _, heads, head_dim = qkv.shape
+    s_pad = prefix_k.shape[1]
+
+    def part(index):
+        return pl.BlockSpec((None, padded, None, None, head_dim), lambda b, h: (b, 0, index, h, 0))
+
+    context = pl.BlockSpec((None, s_pad, None, head_dim), lambda b, h: (layer, 0, h, 0))
+    return pl.pallas_call(
+        functools.partial(_attention_kernel, tokens=tokens, prefix=prefix),
+        grid=(batch, heads),
+        in_specs=[part(0), part(1), part(2), context, context],
+        out_specs=pl.BlockSpec((None, padded, None, head_dim), lambda b, h: (b, 0, h, 0)),
+        out_shape=jax.ShapeDtypeStruct((batch, padded, heads, head_dim), qkv.dtype),
+        compiler_params=_compiler_params(), interpret=_interpret(), name="block_attention",
+    )(qkv, qkv, qkv, prefix_k, prefix_v)
+
+
+def batched_blocks(config: ModelConfig, weights: Any, x: Array, prefix_k: Array, prefix_v: Array,
+                   modulation: Array) -> Array:
+    """The block stack on a batch of chunks sharing one context, through the kernels.
+
+    Args:
+      config: the model's config (width D, depth, heads, dtype).
+      weights: the blocks' parameters as `ActionExpert` stores them (stacked on a leading depth
+        axis: `qkv`, `out`, `mlp_in`, `mlp_out` kernels and biases, the `modulation` tables).
+      x: `(B, H, D)` action tokens in the computation dtype.
+      prefix_k, prefix_v: `(depth, S, heads, hd)`, the context's keys and values.
+      modulation: `(6, D)` float32, the time path's shared (shift, scale, gate) × 2.
+
+    Returns:
+      `(B, H, D)` tokens after the last block, in the computation dtype.
+    """
+    dtype = jnp.dtype(config.dtype)
+    batch, tokens, width = x.shape
+    depth, prefix = prefix_k.shape[:2]
+    padded, s_pad = _padded(tokens), _padded(prefix)
+    heads, head_dim = config.heads, config.head_dim
+
+    def stacked(module, shape):
+        return (weights[module]["kernel"].astype(dtype).reshape((depth,) + shape),
+                weights[module]["bias"].astype(dtype).reshape(depth, 1, shape[-1]))
+
+    qkv_w, qkv_b = stacked("qkv", (width, 3 * width))
+    out_w, out_b = stacked("out", (width, width))
+    in_w, in_b = stacked("mlp_in", (width, config.mlp_ratio * width))
+    mlp_w, mlp_b = stacked("mlp_out", (config.mlp_ratio * width, width))
+    mods = (modulation[None] + weights["modulation"]).astype(dtype)                     # (depth, 6, D)
+    context_pad = ((0, 0), (0, s_pad - prefix), (0, 0), (0, 0))
+    keys = jnp.pad(prefix_k.astype(dtype), context_pad)
+    values = jnp.pad(prefix_v.astype(dtype), context_pad)
+
+    h = jnp.pad(x.astype(dtype), ((0, 0), (0, padded - tokens), (0, 0))).reshape(batch * padded, width)
+    for layer in range(depth):
+        qkv = _norm_matmul(h, mods, 0, qkv_w, qkv_b, layer, gelu=False)
+        attended = _attention(qkv.reshape(batch, padded, 3, heads, head_dim), keys, values, layer,
+                              tokens, prefix)
+        h = _matmul_residual(attended.reshape(batch * padded, width), out_w, out_b, mods, 2, h, layer)
+        hidden = _norm_matmul(h, mods, 3, in_w, in_b, layer, gelu=True)
+        h = _matmul_residual(hidden, mlp_w, mlp_b, mods, 5, h, layer)
+    return h.reshape(batch, padded, width)[:, :tokens]
+
+
+@functools.lru_cache(maxsize=None)
+def fused_blocks(config: ModelConfig) -> Callable:
+    """The per-chunk block stack `(weights, x (H, D), prefix_k, prefix_v, modulation) -> (H, D)`
+    that runs `batched_blocks` when vmapped over `x` alone and `transformer.reference_blocks` (the
+    Flax stack) otherwise (see the module docstring)."""
+    from a3_jax.models.transformer import reference_blocks  # the module that imports this one
+    reference = functools.partial(reference_blocks, config)
+
+    @jax.custom_batching.custom_vmap
+    def blocks(weights, x, prefix_k, prefix_v, modulation):
+        return reference(weights, x, prefix_k, prefix_v, modulation)
+
+    @blocks.def_vmap
+    def rule(axis_size, in_batched, weights, x, prefix_k, prefix_v, modulation):
+        weights_batched, x_batched, *shared = in_batched
+        if x_batched and not any(jax.tree.leaves(weights_batched)) and not any(shared):
+            return _batched_once(config)(weights, x, prefix_k, prefix_v, modulation), True
+        args = (weights, x, prefix_k, prefix_v, modulation)
+        axes = jax.tree.map(lambda batched: 0 if batched else None, tuple(in_batched))
+        return jax.vmap(reference, in_axes=axes, axis_size=axis_size)(*args), True
+
+    return blocks
+
+
+@functools.lru_cache(maxsize=None)
+def _batched_once(config: ModelConfig) -> Callable:
+    """`batched_blocks` for one batch; vmapped again (each batch element with its own context),
+    it falls back to the reference vmapped twice rather than stacking kernel grids."""
+    from a3_jax.models.transformer import reference_blocks
+    reference = functools.partial(reference_blocks, config)
+
+    @jax.custom_batching.custom_vmap
+    def run(weights, x, prefix_k, prefix_v, modulation):
+        return batched_blocks(config, weights, x, prefix_k, prefix_v, modulation)
+
+    @run.def_vmap
+    def rule(axis_size, in_batched, weights, x, prefix_k, prefix_v, modulation):
+        args = (weights, x, prefix_k, prefix_v, modulation)
+        axes = jax.tree.map(lambda batched: 0 if batched else None, tuple(in_batched))
+        inner = jax.vmap(reference, in_axes=(None, 0, None, None, None))
+        return jax.vmap(inner, in_axes=axes, axis_size=axis_size)(*args), True
+
+    return run
