@@ -7,9 +7,10 @@ blocks, for the fused blocks and for the XLA blocks in the same computation dtyp
 policy (`--policy`) commit the same horizon through the fused blocks as through the XLA ones (same
 keys, states drawn from its observation statistics).
 
-`time`: the median of `--repeats` batched velocity calls (one Euler step of the decision's batch)
-for the XLA straight-line blocks and the fused ones under each tile setting (`fused.MAX_BLOCK_ROWS`,
-`fused.MIN_PROGRAMS`), bfloat16-stored weights, all in one process.
+`time`: the median of `--repeats` jitted `commit`s (K = 8) and plain samples with the XLA
+straight-line blocks and with the fused ones under each of `--settings` (`a3_jax.models.fused`'s
+constants: straight-line chunk loops, a separate normalisation kernel, warps, tiles) at the first
+H, and the fastest setting at the others; bfloat16-stored weights, all in one process.
 
     python benchmarks/fused_blocks.py check --out OUT/fused_check.json
     python benchmarks/fused_blocks.py time --out OUT/fused_time.json
@@ -27,6 +28,7 @@ import numpy as np
 from a3_jax import A3Config, commit, models
 from a3_jax.models import fused
 from a3_jax.provenance import provenance
+from a3_jax.sample import sample_chunks
 
 
 def setup(preset: str, horizon: int, dtype: str, perturb: float = 0.02):
@@ -108,24 +110,67 @@ def decisions(name: str, count: int) -> dict:
             "xla_horizons": horizons}
 
 
-def run_time(args) -> dict:
+KNOBS = {"unroll": "UNROLL", "split": "SPLIT_NORM", "warps": "NUM_WARPS", "rows": "MAX_BLOCK_ROWS",
+         "programs": "MIN_PROGRAMS"}
+"""`--settings` keys → `a3_jax.models.fused` module constants (read when a program is traced)."""
+
+
+def apply_setting(setting: str) -> None:
+    for item in setting.split(":"):
+        name, value = item.split("=")
+        setattr(fused, KNOBS[name], type(getattr(fused, KNOBS[name]))(int(value)))
+
+
+def decision_ms(policy, params, horizon: int, repeats: int) -> dict:
+    """Median ms of one jitted `commit` (K = 8) and one plain sample, and their compile seconds."""
+    keys = jax.random.split(jax.random.key(1), repeats + 3)
+    observations = [models.make_obs(jax.random.normal(k, (32,))) for k in keys]
+    ctx_velocity = lambda o: (lambda x, t, c=policy.encode(params, o): policy.velocity(params, c, x, t))  # noqa: E731
+    programs = {"commit": jax.jit(lambda o, k: commit(params, o, k, policy=policy).actions),
+                "plain": jax.jit(lambda o, k: sample_chunks(ctx_velocity(o), k, 1, horizon, 7, 10))}
+    row = {}
+    for name, fn in programs.items():
+        start = time.perf_counter()
+        jax.block_until_ready(fn(observations[0], keys[0]))
+        row[f"{name}_first_call_s"] = time.perf_counter() - start
+        for i in range(3):
+            jax.block_until_ready(fn(observations[i], keys[i]))
+        times = []
+        for i in range(repeats):
+            start = time.perf_counter()
+            jax.block_until_ready(fn(observations[i], keys[i]))
+            times.append(time.perf_counter() - start)
+        row[f"{name}_ms"] = 1e3 * float(np.median(times))
+    return row
+
+
+def run_time(args, write) -> dict:
+    """At the first H: the XLA straight-line blocks and each fused setting; at the others, the XLA
+    blocks and the fastest setting. Every row is written as it is measured."""
     rows = []
-    settings = [tuple(int(v) for v in s.split("x")) for s in args.tiles.split(",")]
-    for horizon in [int(h) for h in args.horizons.split(",")]:
+    settings = args.settings.split(",")
+    defaults = {name: int(getattr(fused, constant)) for name, constant in KNOBS.items()}
+    for index, horizon in enumerate(int(h) for h in args.horizons.split(",")):
         policy, params = setup(args.preset, horizon, args.dtype)
         half = models.compute_params(policy, params)
-        straight = models.with_compute(policy, unroll_depth=True)
-        fast = models.with_compute(policy, fused_blocks=True)
-        for batch in (1, 8, 2 * horizon):
-            obs = models.make_obs(jax.random.normal(jax.random.key(0), (32,)))
-            args_ = (obs, jax.random.normal(jax.random.key(1), (batch, horizon, 7)), jnp.float32(0.6))
-            row = {"horizon": horizon, "batch": batch,
-                   "xla_straight_ms": median_ms(batched_velocity(straight, half), args_, args.repeats)}
-            for rows_cap, programs in settings:
-                fused.MAX_BLOCK_ROWS, fused.MIN_PROGRAMS = rows_cap, programs
-                row[f"fused_{rows_cap}x{programs}_ms"] = median_ms(batched_velocity(fast, half), args_, args.repeats)
+        rows.append({"horizon": horizon, "blocks": "xla_straight",
+                     **decision_ms(models.with_compute(policy, unroll_depth=True), half, horizon, args.repeats)})
+        print(json.dumps(rows[-1]), flush=True)
+        write(rows)
+        if index:
+            first = [r for r in rows if r["horizon"] == rows[0]["horizon"] and r["blocks"] != "xla_straight"]
+            settings = [min(first, key=lambda r: r["commit_ms"])["blocks"]]
+        for setting in settings:
+            apply_setting(":".join(f"{k}={v}" for k, v in defaults.items()))
+            apply_setting(setting)
+            try:
+                row = {"horizon": horizon, "blocks": setting,
+                       **decision_ms(models.with_compute(policy, fused_blocks=True), half, horizon, args.repeats)}
+            except Exception as error:  # a setting Triton cannot build: recorded, the others go on
+                row = {"horizon": horizon, "blocks": setting, "error": f"{type(error).__name__}: {error}"[:400]}
             rows.append(row)
             print(json.dumps(row), flush=True)
+            write(rows)
     return {"rows": rows}
 
 
@@ -138,14 +183,21 @@ def main() -> None:
     parser.add_argument("--horizons", default="10,50")
     parser.add_argument("--policy", default="push", help="check: the bundled policy whose decisions are compared")
     parser.add_argument("--decisions", type=int, default=200)
-    parser.add_argument("--tiles", default="64x128,32x128,16x128,64x64,64x256",
-                        help="fused tile settings to time, MAX_BLOCK_ROWSxMIN_PROGRAMS each")
-    parser.add_argument("--repeats", type=int, default=200)
+    parser.add_argument("--settings", default="unroll=0,unroll=1,unroll=1:warps=8,unroll=1:split=1,"
+                        "unroll=1:rows=16,unroll=1:programs=256",
+                        help="time: the fused settings to time at the first H, KEY=VALUE:… each (keys: "
+                             + ", ".join(KNOBS) + "); the others take the fastest")
+    parser.add_argument("--repeats", type=int, default=100)
     args = parser.parse_args()
     result = {"meta": provenance(preset=args.preset), "args": vars(args)}
-    result.update(run_check(args) if args.command == "check" else run_time(args))
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=1))
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+
+    def write(rows):
+        out.write_text(json.dumps({**result, "rows": rows}, indent=1))
+
+    result.update(run_check(args) if args.command == "check" else run_time(args, write))
+    out.write_text(json.dumps(result, indent=1))
 
 
 if __name__ == "__main__":

@@ -286,6 +286,10 @@ def report(result: dict, torch_result: dict | None) -> str:
                 straight = torch_row["jax_commit_tuned_ms"]
                 line += (f"; tuned (straight-line blocks, bfloat16 weights) {straight:.2f} ms, "
                          f"{timed[peer] / straight:.2f}× the best PyTorch variant")
+            if "jax_commit_fused_ms" in torch_row:
+                kernels = torch_row["jax_commit_fused_ms"]
+                line += (f"; with the fused Pallas blocks (bfloat16 weights) {kernels:.2f} ms, "
+                         f"{timed[peer] / kernels:.2f}× the best PyTorch variant")
             if best:
                 line += (f"; the best variant above ({best['variant']}, {best['commit_ms']:.2f} ms, another "
                          f"process) would be {timed[peer] / best['commit_ms']:.2f}×")

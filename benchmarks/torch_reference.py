@@ -528,9 +528,13 @@ def time_horizon(preset: str, horizon: int, config: A3Config, repeats: int, devi
     straight = models.with_compute(policy, unroll_depth=True)  # same weights, bfloat16-stored below
     cast = models.compute_params(straight, params)
     straight_jax = jax.jit(lambda o, kk: a3_jax.commit(cast, o, kk, policy=straight, config=config))
+    fast = models.with_compute(policy, fused_blocks=True)
+    fused_jax = jax.jit(lambda o, kk: a3_jax.commit(cast, o, kk, policy=fast, config=config))
     row = {"horizon": horizon, "preset": preset, "dtype": cfg.dtype, "parameters": models.num_parameters(params),
            "nfe": config.nfe(horizon)}
-    for name, fn in zip(JAX_MODES, (plain_jax, decide_jax, straight_jax)):
+    for name, fn in zip(JAX_MODES, (plain_jax, decide_jax, straight_jax, fused_jax)):
+        if name == "jax_commit_fused" and jax.default_backend() != "gpu":
+            continue  # off a GPU the kernels run in Pallas's interpreter: not a latency to report
         out = [None]
         row[f"{name}_ms"] = median_ms(lambda i: out.__setitem__(0, fn(observations[i], keys[i])), repeats,
                                       lambda: jax.block_until_ready(out[0]))
@@ -559,10 +563,11 @@ def time_horizon(preset: str, horizon: int, config: A3Config, repeats: int, devi
     return row
 
 
-JAX_MODES = ("jax_plain", "jax_commit", "jax_commit_tuned")
-"""a3_jax's timed programs: the plain sample, `commit`, and `commit` tuned for the GPU: straight-line
+JAX_MODES = ("jax_plain", "jax_commit", "jax_commit_tuned", "jax_commit_fused")
+"""a3_jax's timed programs: the plain sample, `commit`, `commit` tuned for the GPU: straight-line
 blocks (`models.with_compute(policy, unroll_depth=True)`) reading bfloat16-stored weights
-(`models.compute_params`), the fastest variant of `benchmarks/perf.py` on an H200."""
+(`models.compute_params`), and `commit` with the blocks as Pallas kernels
+(`models.with_compute(policy, fused_blocks=True)`, the same bfloat16 weights; GPU only)."""
 TORCH_MODES = ("torch_eager", "torch_compile", "torch_cudagraph", "torch_compile_cudagraph")
 MODES = JAX_MODES + TORCH_MODES
 

@@ -139,4 +139,4 @@ def test_tiles_divide_the_batch_and_fill_the_card():
             assert rows % block_rows == 0 and cols % block_cols == 0 and block_cols >= min(32, cols)
             if block_cols > 32:
                 assert (rows // block_rows) * (cols // block_cols) >= fused.MIN_PROGRAMS
-    assert fused._chunk(768) == 256 and fused._chunk(3072) == 256 and fused._chunk(32) == 32
+    assert fused._chunk(768) == 128 and fused._chunk(3072) == 128 and fused._chunk(32) == 32

@@ -49,6 +49,11 @@ MIN_PROGRAMS = 128
 every multiprocessor."""
 NUM_WARPS = 4
 """Warps per Triton program."""
+UNROLL = True
+"""Walk a row's chunks in straight-line code (every load issued at once) instead of a loop."""
+SPLIT_NORM = False
+"""Normalise in a kernel of its own before each product (six kernels a block, seven with both)
+instead of inside the product's programs."""
 LN_EPS = 1e-6
 """Flax LayerNorm's ε, the reference's."""
 
@@ -58,9 +63,10 @@ def _padded(n: int) -> int:
 
 
 def _chunk(width: int) -> int:
-    """The column chunk the kernels walk a row of `width` in: the largest power of two ≤ 256
-    dividing it (Triton loads power-of-two tiles)."""
-    return min(256, width & -width)
+    """The column chunk the kernels walk a row of `width` in: the largest power of two ≤ 128
+    dividing it (Triton loads power-of-two tiles; with 128 a pipelined stage of the widest tiles,
+    64 × 128 inputs and 128 × 128 weights in bfloat16, takes 48 KiB of shared memory)."""
+    return min(128, width & -width)
 
 
 def _tiles(rows: int, cols: int) -> tuple[int, int]:
@@ -83,10 +89,19 @@ def _compiler_params():
     return plgpu.CompilerParams(num_warps=NUM_WARPS)
 
 
-def _norm_matmul_kernel(x_ref, shift_ref, scale_ref, w_ref, b_ref, o_ref, *, chunk: int, gelu: bool):
-    """`o = act((LN(x) · (1 + scale) + shift) @ w + b)` for one `(rows, cols)` tile; x `(rows, D)`."""
+def _loop(steps: int, body, init):
+    """`lax.fori_loop(0, steps, body, init)`, straight-line with `UNROLL`."""
+    if not UNROLL:
+        return jax.lax.fori_loop(0, steps, body, init)
+    carry = init
+    for i in range(steps):
+        carry = body(i, carry)
+    return carry
+
+
+def _row_stats(x_ref, chunk: int) -> tuple[Array, Array]:
+    """Mean and 1/sqrt(var + ε) `(rows,)` float32 of the rows of `x_ref` (flax's fast variance)."""
     width = x_ref.shape[-1]
-    steps = width // chunk
 
     def stats(i, carry):
         total, squares = carry
@@ -94,35 +109,61 @@ def _norm_matmul_kernel(x_ref, shift_ref, scale_ref, w_ref, b_ref, o_ref, *, chu
         return total + jnp.sum(xc, axis=1), squares + jnp.sum(xc * xc, axis=1)
 
     zero = jnp.zeros((x_ref.shape[0],), jnp.float32)
-    total, squares = jax.lax.fori_loop(0, steps, stats, (zero, zero))
+    total, squares = _loop(width // chunk, stats, (zero, zero))
     mean = total / width
-    rstd = jax.lax.rsqrt(jnp.maximum(squares / width - mean * mean, 0.0) + LN_EPS)
+    return mean, jax.lax.rsqrt(jnp.maximum(squares / width - mean * mean, 0.0) + LN_EPS)
+
+
+def _normalised(x_ref, shift_ref, scale_ref, cols, mean: Array, rstd: Array) -> Array:
+    """`LN(x) · (1 + scale) + shift` float32 on the columns `cols` (a `pl.ds`)."""
+    h = (x_ref[:, cols].astype(jnp.float32) - mean[:, None]) * rstd[:, None]
+    return h * (1.0 + scale_ref[:, cols].astype(jnp.float32)) + shift_ref[:, cols].astype(jnp.float32)
+
+
+def _gelu(x: Array) -> Array:
+    """flax's nn.gelu (tanh approximation)."""
+    return 0.5 * x * (1.0 + jnp.tanh(0.7978845608028654 * (x + 0.044715 * x * x * x)))
+
+
+def _norm_matmul_kernel(x_ref, shift_ref, scale_ref, w_ref, b_ref, o_ref, *, chunk: int, gelu: bool):
+    """`o = act((LN(x) · (1 + scale) + shift) @ w + b)` for one `(rows, cols)` tile; x `(rows, D)`."""
+    mean, rstd = _row_stats(x_ref, chunk)
 
     def product(i, acc):
         cols = pl.ds(i * chunk, chunk)
-        xc = x_ref[:, cols].astype(jnp.float32)
-        h = (xc - mean[:, None]) * rstd[:, None]
-        h = h * (1.0 + scale_ref[:, cols].astype(jnp.float32)) + shift_ref[:, cols].astype(jnp.float32)
+        h = _normalised(x_ref, shift_ref, scale_ref, cols, mean, rstd)
         return acc + jnp.dot(h.astype(w_ref.dtype), w_ref[cols, :], preferred_element_type=jnp.float32)
 
-    acc = jax.lax.fori_loop(0, steps, product, jnp.zeros(o_ref.shape, jnp.float32))
+    acc = _loop(x_ref.shape[-1] // chunk, product, jnp.zeros(o_ref.shape, jnp.float32))
     acc = acc + b_ref[...].astype(jnp.float32)
-    if gelu:  # flax's nn.gelu (tanh approximation)
-        acc = 0.5 * acc * (1.0 + jnp.tanh(0.7978845608028654 * (acc + 0.044715 * acc * acc * acc)))
-    o_ref[...] = acc.astype(o_ref.dtype)
+    o_ref[...] = (_gelu(acc) if gelu else acc).astype(o_ref.dtype)
 
 
-def _matmul_residual_kernel(a_ref, w_ref, b_ref, gate_ref, x_ref, o_ref, *, chunk: int):
-    """`o = x + gate · (a @ w + b)` for one `(rows, cols)` tile; a `(rows, K)`."""
+def _norm_kernel(x_ref, shift_ref, scale_ref, o_ref, *, chunk: int):
+    """`o = LN(x) · (1 + scale) + shift` for one block of rows (`SPLIT_NORM`)."""
+    mean, rstd = _row_stats(x_ref, chunk)
+    for i in range(x_ref.shape[-1] // chunk):
+        cols = pl.ds(i * chunk, chunk)
+        o_ref[:, cols] = _normalised(x_ref, shift_ref, scale_ref, cols, mean, rstd).astype(o_ref.dtype)
+
+
+def _matmul_kernel(a_ref, w_ref, b_ref, *refs, chunk: int, gelu: bool = False):
+    """`o = act(a @ w + b)` (refs `(o,)`) or `o = x + gate · (a @ w + b)` (refs `(gate, x, o)`) for
+    one `(rows, cols)` tile; a `(rows, K)`."""
 
     def product(i, acc):
         rows = pl.ds(i * chunk, chunk)
         return acc + jnp.dot(a_ref[:, rows], w_ref[rows, :], preferred_element_type=jnp.float32)
 
-    acc = jax.lax.fori_loop(0, a_ref.shape[-1] // chunk, product, jnp.zeros(o_ref.shape, jnp.float32))
-    out = x_ref[...].astype(jnp.float32) + gate_ref[...].astype(jnp.float32) * (
-        acc + b_ref[...].astype(jnp.float32))
-    o_ref[...] = out.astype(o_ref.dtype)
+    o_ref = refs[-1]
+    acc = _loop(a_ref.shape[-1] // chunk, product, jnp.zeros(o_ref.shape, jnp.float32))
+    acc = acc + b_ref[...].astype(jnp.float32)
+    if len(refs) == 3:
+        gate_ref, x_ref, _ = refs
+        acc = x_ref[...].astype(jnp.float32) + gate_ref[...].astype(jnp.float32) * acc
+    elif gelu:
+        acc = _gelu(acc)
+    o_ref[...] = acc.astype(o_ref.dtype)
 
 
 def _attention_kernel(q_ref, k_ref, v_ref, pk_ref, pv_ref, o_ref, *, tokens: int, prefix: int):
@@ -150,13 +191,22 @@ def _norm_matmul(x: Array, mods: Array, shift: int, w: Array, b: Array, layer: i
     rows, width = x.shape
     cols = w.shape[-1]
     block_rows, block_cols = _tiles(rows, cols)
+    modulation = [pl.BlockSpec((None, 1, width), lambda i, *_: (layer, shift, 0)),
+                  pl.BlockSpec((None, 1, width), lambda i, *_: (layer, shift + 1, 0))]
+    if SPLIT_NORM:
+        h = pl.pallas_call(
+            functools.partial(_norm_kernel, chunk=_chunk(width)), grid=(rows // block_rows,),
+            in_specs=[pl.BlockSpec((block_rows, width), lambda i: (i, 0))] + modulation,
+            out_specs=pl.BlockSpec((block_rows, width), lambda i: (i, 0)),
+            out_shape=jax.ShapeDtypeStruct(x.shape, x.dtype),
+            compiler_params=_compiler_params(), interpret=_interpret(), name="block_norm",
+        )(x, mods, mods)
+        return _matmul(h, w, b, layer, gelu=gelu)
     return pl.pallas_call(
         functools.partial(_norm_matmul_kernel, chunk=_chunk(width), gelu=gelu),
         grid=(rows // block_rows, cols // block_cols),
-        in_specs=[pl.BlockSpec((block_rows, width), lambda i, j: (i, 0)),
-                  pl.BlockSpec((None, 1, width), lambda i, j: (layer, shift, 0)),
-                  pl.BlockSpec((None, 1, width), lambda i, j: (layer, shift + 1, 0)),
-                  pl.BlockSpec((None, width, block_cols), lambda i, j: (layer, 0, j)),
+        in_specs=[pl.BlockSpec((block_rows, width), lambda i, j: (i, 0))] + modulation +
+                 [pl.BlockSpec((None, width, block_cols), lambda i, j: (layer, 0, j)),
                   pl.BlockSpec((None, 1, block_cols), lambda i, j: (layer, 0, j))],
         out_specs=pl.BlockSpec((block_rows, block_cols), lambda i, j: (i, j)),
         out_shape=jax.ShapeDtypeStruct((rows, cols), x.dtype),
@@ -164,23 +214,30 @@ def _norm_matmul(x: Array, mods: Array, shift: int, w: Array, b: Array, layer: i
     )(x, mods, mods, w, b)
 
 
-def _matmul_residual(a: Array, w: Array, b: Array, mods: Array, gate: int, x: Array, layer: int) -> Array:
-    """`x + mods[layer, gate] · (a @ w[layer] + b[layer])`: a `(M, K)`, w `(depth, K, D)`, x `(M, D)`."""
+def _matmul(a: Array, w: Array, b: Array, layer: int, gelu: bool = False,
+            residual: tuple[Array, int, Array] | None = None) -> Array:
+    """`act(a @ w[layer] + b[layer])`, or with `residual = (mods, gate, x)`
+    `x + mods[layer, gate] · (a @ w[layer] + b[layer])`: a `(M, K)`, w `(depth, K, N)`, x `(M, N)`."""
     rows, inner = a.shape
     cols = w.shape[-1]
     block_rows, block_cols = _tiles(rows, cols)
+    in_specs = [pl.BlockSpec((block_rows, inner), lambda i, j: (i, 0)),
+                pl.BlockSpec((None, inner, block_cols), lambda i, j: (layer, 0, j)),
+                pl.BlockSpec((None, 1, block_cols), lambda i, j: (layer, 0, j))]
+    operands = [a, w, b]
+    if residual is not None:
+        mods, gate, x = residual
+        in_specs += [pl.BlockSpec((None, 1, block_cols), lambda i, j: (layer, gate, j)),
+                     pl.BlockSpec((block_rows, block_cols), lambda i, j: (i, j))]
+        operands += [mods, x]
     return pl.pallas_call(
-        functools.partial(_matmul_residual_kernel, chunk=_chunk(inner)),
-        grid=(rows // block_rows, cols // block_cols),
-        in_specs=[pl.BlockSpec((block_rows, inner), lambda i, j: (i, 0)),
-                  pl.BlockSpec((None, inner, block_cols), lambda i, j: (layer, 0, j)),
-                  pl.BlockSpec((None, 1, block_cols), lambda i, j: (layer, 0, j)),
-                  pl.BlockSpec((None, 1, block_cols), lambda i, j: (layer, gate, j)),
-                  pl.BlockSpec((block_rows, block_cols), lambda i, j: (i, j))],
+        functools.partial(_matmul_kernel, chunk=_chunk(inner), gelu=gelu),
+        grid=(rows // block_rows, cols // block_cols), in_specs=in_specs,
         out_specs=pl.BlockSpec((block_rows, block_cols), lambda i, j: (i, j)),
-        out_shape=jax.ShapeDtypeStruct(x.shape, x.dtype),
-        compiler_params=_compiler_params(), interpret=_interpret(), name="matmul_residual",
-    )(a, w, b, mods, x)
+        out_shape=jax.ShapeDtypeStruct((rows, cols), a.dtype),
+        compiler_params=_compiler_params(), interpret=_interpret(),
+        name="matmul_residual" if residual is not None else "matmul",
+    )(*operands)
 
 
 def _attention(qkv: Array, prefix_k: Array, prefix_v: Array, layer: int, tokens: int, prefix: int) -> Array:
@@ -242,17 +299,23 @@ def batched_blocks(config: ModelConfig, weights: Any, x: Array, prefix_k: Array,
         qkv = _norm_matmul(h, mods, 0, qkv_w, qkv_b, layer, gelu=False)
         attended = _attention(qkv.reshape(batch, padded, 3, heads, head_dim), keys, values, layer,
                               tokens, prefix)
-        h = _matmul_residual(attended.reshape(batch * padded, width), out_w, out_b, mods, 2, h, layer)
+        h = _matmul(attended.reshape(batch * padded, width), out_w, out_b, layer, residual=(mods, 2, h))
         hidden = _norm_matmul(h, mods, 3, in_w, in_b, layer, gelu=True)
-        h = _matmul_residual(hidden, mlp_w, mlp_b, mods, 5, h, layer)
+        h = _matmul(hidden, mlp_w, mlp_b, layer, residual=(mods, 5, h))
     return h.reshape(batch, padded, width)[:, :tokens]
 
 
-@functools.lru_cache(maxsize=None)
 def fused_blocks(config: ModelConfig) -> Callable:
     """The per-chunk block stack `(weights, x (H, D), prefix_k, prefix_v, modulation) -> (H, D)`
     that runs `batched_blocks` when vmapped over `x` alone and `transformer.reference_blocks` (the
-    Flax stack) otherwise (see the module docstring)."""
+    Flax stack) otherwise (see the module docstring). The module's tile and loop constants are read
+    here, when a program is traced (JAX caches what a custom batching rule traces, so they are part
+    of the cache key)."""
+    return _fused_blocks(config, (MAX_BLOCK_ROWS, MIN_PROGRAMS, NUM_WARPS, UNROLL, SPLIT_NORM))
+
+
+@functools.lru_cache(maxsize=None)
+def _fused_blocks(config: ModelConfig, settings: tuple) -> Callable:
     from a3_jax.models.transformer import reference_blocks  # the module that imports this one
     reference = functools.partial(reference_blocks, config)
 
@@ -264,7 +327,7 @@ def fused_blocks(config: ModelConfig) -> Callable:
     def rule(axis_size, in_batched, weights, x, prefix_k, prefix_v, modulation):
         weights_batched, x_batched, *shared = in_batched
         if x_batched and not any(jax.tree.leaves(weights_batched)) and not any(shared):
-            return _batched_once(config)(weights, x, prefix_k, prefix_v, modulation), True
+            return _batched_once(config, settings)(weights, x, prefix_k, prefix_v, modulation), True
         args = (weights, x, prefix_k, prefix_v, modulation)
         axes = jax.tree.map(lambda batched: 0 if batched else None, tuple(in_batched))
         return jax.vmap(reference, in_axes=axes, axis_size=axis_size)(*args), True
@@ -273,7 +336,7 @@ def fused_blocks(config: ModelConfig) -> Callable:
 
 
 @functools.lru_cache(maxsize=None)
-def _batched_once(config: ModelConfig) -> Callable:
+def _batched_once(config: ModelConfig, settings: tuple) -> Callable:
     """`batched_blocks` for one batch; vmapped again (each batch element with its own context),
     it falls back to the reference vmapped twice rather than stacking kernel grids."""
     from a3_jax.models.transformer import reference_blocks
