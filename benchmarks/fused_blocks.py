@@ -116,8 +116,11 @@ KNOBS = {"unroll": "UNROLL", "split": "SPLIT_NORM", "warps": "NUM_WARPS", "rows"
 
 
 def apply_setting(setting: str) -> None:
+    """Sets the constants a setting `KEY=VALUE:…` names (values ints; 0/1 for the switches)."""
     for item in setting.split(":"):
-        name, value = item.split("=")
+        name, _, value = item.partition("=")
+        if name not in KNOBS or not value.isdigit():
+            raise ValueError(f"setting {item!r}: expected KEY=INT with KEY one of {', '.join(KNOBS)}")
         setattr(fused, KNOBS[name], type(getattr(fused, KNOBS[name]))(int(value)))
 
 

@@ -28,8 +28,9 @@
 #               for baselines.py's inference column (decision_latency.json; copy it beside the tables).
 #   fused       timed, the device to itself: the fused Pallas blocks (ModelConfig.fused_blocks) against
 #               the XLA ones: their error and the bundled push policy's decisions (fused_blocks.py check),
-#               the batched velocity under tile settings (fused_blocks.py time), then commit and the
-#               plain sample beside the straight-line XLA blocks (perf.py, H = 10, 20, 50, perf_fused.json).
+#               commit and the plain sample beside the straight-line XLA blocks under each kernel setting
+#               at H = 10 and the fastest at H = 50 (fused_blocks.py time), then the kernel profile of
+#               the fused decision at H = 10 (perf.py, perf_fused.json).
 #   torch       timed: its PyTorch peer (benchmarks/torch_reference.py: eager, torch.compile, CUDA
 #               graphs; needs torch on the machine), then perf.md joining both.
 # The timed phases add to the results files (--merge: same device kept, another device starts a new
@@ -274,14 +275,14 @@ perf)
   python3 benchmarks/perf.py report --out "$WORK/perf.json" > /dev/null
   tail -n 20 "$WORK"/logs/perf_*.log ;;
 fused)
-  timeout "$(left $((END - 420)))" python3 benchmarks/fused_blocks.py check --out "$WORK/fused_check.json" \
-    > "$WORK/logs/fused_check.log" 2>&1
+  timeout "$(left $((END - 420)))" python3 benchmarks/fused_blocks.py check --horizons 10 --decisions 100 \
+    --out "$WORK/fused_check.json" > "$WORK/logs/fused_check.log" 2>&1
   pack
-  timeout "$(left $((END - 300)))" python3 benchmarks/fused_blocks.py time --out "$WORK/fused_time.json" \
-    > "$WORK/logs/fused_time.log" 2>&1
+  timeout "$(left $((END - 90)))" python3 benchmarks/fused_blocks.py time --horizons ${PERF_HORIZONS:-10,50} \
+    --out "$WORK/fused_time.json" > "$WORK/logs/fused_time.log" 2>&1
   pack
-  timeout "$(left $((END - 10)))" python3 benchmarks/perf.py measure --label default --merge --horizons ${PERF_HORIZONS:-10,20,50} \
-    --variants unroll_depth_cast,fused_cast --out "$WORK/perf_fused.json" > "$WORK/logs/perf_fused.log" 2>&1
+  timeout "$(left $((END - 10)))" python3 benchmarks/perf.py measure --label default --merge --horizons 10 \
+    --variants fused_cast --out "$WORK/perf_fused.json" > "$WORK/logs/perf_fused.log" 2>&1
   pack
   tail -n 12 "$WORK"/logs/fused_*.log "$WORK/logs/perf_fused.log" ;;
 torch)

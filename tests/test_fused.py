@@ -60,6 +60,22 @@ def test_fused_blocks_compute_the_reference_velocity(horizon, batch):
     assert float(jnp.max(jnp.abs(expected))) > 0.5  # the blocks are doing something
 
 
+@pytest.mark.parametrize("unroll, split", [(False, False), (True, True), (False, True)])
+def test_every_kernel_structure_computes_the_same_velocity(monkeypatch, unroll, split):
+    """The structures `benchmarks/fused_blocks.py time` sweeps on a GPU (chunk loops as loops or
+    straight-line code, normalisation inside the products or in a kernel of its own: seven kernels
+    a block) compute the reference's velocity too."""
+    monkeypatch.setattr(fused, "UNROLL", unroll)
+    monkeypatch.setattr(fused, "SPLIT_NORM", split)
+    policy, fast, params, obs = _setup(10)
+    x = jax.random.normal(jax.random.key(8), (3, 10, A))
+    ctx = fast.encode(params, obs)
+    shared = lambda chunks: jax.vmap(lambda c: fast.velocity(params, ctx, c, 0.5))(chunks)  # noqa: E731
+    assert _pallas_calls(shared, x) == (7 if split else 5) * fast.module.config.depth
+    np.testing.assert_allclose(_batched_velocity(fast, params, obs, x), _batched_velocity(policy, params, obs, x),
+                               rtol=2e-5, atol=2e-5)
+
+
 def test_bfloat16_fused_blocks_err_no_more_than_the_reference_does():
     """bfloat16: against the float32 velocity, the kernels' error is within the reference's own
     bfloat16 error (they keep their sums in float32, where the reference rounds some)."""
@@ -140,3 +156,16 @@ def test_tiles_divide_the_batch_and_fill_the_card():
             if block_cols > 32:
                 assert (rows // block_rows) * (cols // block_cols) >= fused.MIN_PROGRAMS
     assert fused._chunk(768) == 128 and fused._chunk(3072) == 128 and fused._chunk(32) == 32
+
+
+def test_the_benchmark_settings_set_the_kernel_constants(monkeypatch):
+    """`benchmarks/fused_blocks.py time --settings` names the module's constants by short keys."""
+    import benchmark_scripts
+    script = benchmark_scripts.load("fused_blocks")
+    for constant in script.KNOBS.values():
+        monkeypatch.setattr(fused, constant, getattr(fused, constant))
+    script.apply_setting("unroll=0:split=1:rows=16")
+    assert (fused.UNROLL, fused.SPLIT_NORM, fused.MAX_BLOCK_ROWS) == (False, True, 16)
+    assert isinstance(fused.UNROLL, bool)
+    with pytest.raises(ValueError, match="KEY one of unroll"):
+        script.apply_setting("tiles=3")
