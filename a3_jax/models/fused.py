@@ -21,11 +21,13 @@ When it applies: `fused_blocks(config)` returns the per-chunk block stack
 rule. Under `jax.vmap` over the chunks alone, the context, the time modulation and the weights
 shared (how `flow.sample` and `verify.reverify` call the velocity), the batch runs through the
 kernels; any other batching (an evaluation's environments, each with its own context) and the
-unbatched call run `transformer.reference_blocks`, the Flax block stack. Inference only: the kernels have no
-derivative rule (training keeps `ModelConfig.fused_blocks` off).
+unbatched call run `transformer.reference_blocks`, the Flax block stack. Inference only: the
+kernels have no derivative rule (training keeps `ModelConfig.fused_blocks` off).
 
 On a GPU the kernels compile through Triton; elsewhere they run in Pallas's interpreter (the same
-kernel code, as XLA operations), which is how the CPU tests check them.
+kernel code, as XLA operations), which is how the CPU tests check them. Whether they beat XLA's
+blocks is the card's to say: the first version, on an H200, did not (docs/performance.md), and
+`benchmarks/fused_blocks.py time` compares the structures and tiles below on whole decisions.
 """
 
 import functools
@@ -52,8 +54,8 @@ NUM_WARPS = 4
 UNROLL = True
 """Walk a row's chunks in straight-line code (every load issued at once) instead of a loop."""
 SPLIT_NORM = False
-"""Normalise in a kernel of its own before each product (six kernels a block, seven with both)
-instead of inside the product's programs."""
+"""Normalise in a kernel of its own before each of the two normalised products (seven kernels a
+block) instead of inside the product's programs."""
 LN_EPS = 1e-6
 """Flax LayerNorm's ε, the reference's."""
 
