@@ -125,7 +125,8 @@ def apply_setting(setting: str) -> None:
 
 
 def decision_ms(policy, params, horizon: int, repeats: int) -> dict:
-    """Median ms of one jitted `commit` (K = 8) and one plain sample, and their compile seconds."""
+    """Median ms of one jitted `commit` (K = 8) and one plain sample, their first calls' seconds
+    (compile included) and, on a GPU, the decision's kernel profile (`perf.kernel_profile`)."""
     keys = jax.random.split(jax.random.key(1), repeats + 3)
     observations = [models.make_obs(jax.random.normal(k, (32,))) for k in keys]
     ctx_velocity = lambda o: (lambda x, t, c=policy.encode(params, o): policy.velocity(params, c, x, t))  # noqa: E731
@@ -144,6 +145,10 @@ def decision_ms(policy, params, horizon: int, repeats: int) -> dict:
             jax.block_until_ready(fn(observations[i], keys[i]))
             times.append(time.perf_counter() - start)
         row[f"{name}_ms"] = 1e3 * float(np.median(times))
+    if jax.default_backend() == "gpu":
+        import perf  # benchmarks/perf.py, beside this script (its directory is on the path)
+        found = perf.kernel_profile(programs["commit"], lambda i: (observations[i], keys[i]))
+        row.update({f"commit_{key}": value for key, value in (found or {}).items()})
     return row
 
 
@@ -166,6 +171,7 @@ def run_time(args, write) -> dict:
         for setting in settings:
             apply_setting(":".join(f"{k}={v}" for k, v in defaults.items()))
             apply_setting(setting)
+            jax.clear_caches()  # `commit` is jitted with the policy static: retrace under this setting
             try:
                 row = {"horizon": horizon, "blocks": setting,
                        **decision_ms(models.with_compute(policy, fused_blocks=True), half, horizon, args.repeats)}
@@ -186,8 +192,8 @@ def main() -> None:
     parser.add_argument("--horizons", default="10,50")
     parser.add_argument("--policy", default="push", help="check: the bundled policy whose decisions are compared")
     parser.add_argument("--decisions", type=int, default=200)
-    parser.add_argument("--settings", default="unroll=0,unroll=1,unroll=1:warps=8,unroll=1:split=1,"
-                        "unroll=1:rows=16,unroll=1:programs=256",
+    parser.add_argument("--settings", default="unroll=0,unroll=1,unroll=0:split=1,unroll=1:split=1,"
+                        "unroll=1:rows=16,unroll=1:warps=8",
                         help="time: the fused settings to time at the first H, KEY=VALUE:… each (keys: "
                              + ", ".join(KNOBS) + "); the others take the fastest")
     parser.add_argument("--repeats", type=int, default=100)

@@ -275,7 +275,7 @@ perf)
   python3 benchmarks/perf.py report --out "$WORK/perf.json" > /dev/null
   tail -n 20 "$WORK"/logs/perf_*.log ;;
 fused)
-  timeout "$(left $((END - 420)))" python3 benchmarks/fused_blocks.py check --horizons 10 --decisions 100 \
+  timeout "$(left $((END - 460)))" python3 benchmarks/fused_blocks.py check --horizons 10 --decisions 100 \
     --out "$WORK/fused_check.json" > "$WORK/logs/fused_check.log" 2>&1
   pack
   timeout "$(left $((END - 90)))" python3 benchmarks/fused_blocks.py time --horizons ${PERF_HORIZONS:-10,50} \

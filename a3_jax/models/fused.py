@@ -28,6 +28,8 @@ On a GPU the kernels compile through Triton; elsewhere they run in Pallas's inte
 kernel code, as XLA operations), which is how the CPU tests check them. Whether they beat XLA's
 blocks is the card's to say: the first version, on an H200, did not (docs/performance.md), and
 `benchmarks/fused_blocks.py time` compares the structures and tiles below on whole decisions.
+The constants are read when a program is traced; `commit` is jitted with the policy static, so
+after changing one, `jax.clear_caches()` before the next call (as that script does).
 """
 
 import functools
@@ -52,7 +54,10 @@ every multiprocessor."""
 NUM_WARPS = 4
 """Warps per Triton program."""
 UNROLL = True
-"""Walk a row's chunks in straight-line code (every load issued at once) instead of a loop."""
+"""Walk the layer norm's chunks (its statistics, and the products that read the normalised row) in
+straight-line code, every load issued at once, instead of a loop whose loads wait on each other
+(the first GPU run's `norm_matmul`, ~21 µs a call). The plain products keep their loop: its loads
+feed the dots directly, which Triton pipelines."""
 SPLIT_NORM = False
 """Normalise in a kernel of its own before each of the two normalised products (seven kernels a
 block) instead of inside the product's programs."""
@@ -158,7 +163,7 @@ def _matmul_kernel(a_ref, w_ref, b_ref, *refs, chunk: int, gelu: bool = False):
         return acc + jnp.dot(a_ref[:, rows], w_ref[rows, :], preferred_element_type=jnp.float32)
 
     o_ref = refs[-1]
-    acc = _loop(a_ref.shape[-1] // chunk, product, jnp.zeros(o_ref.shape, jnp.float32))
+    acc = jax.lax.fori_loop(0, a_ref.shape[-1] // chunk, product, jnp.zeros(o_ref.shape, jnp.float32))
     acc = acc + b_ref[...].astype(jnp.float32)
     if len(refs) == 3:
         gate_ref, x_ref, _ = refs
