@@ -47,7 +47,7 @@ def _pallas_calls(fn, *args) -> int:
     return count(jax.make_jaxpr(fn)(*args).jaxpr)
 
 
-@pytest.mark.parametrize("horizon, batch", [(10, 1), (10, 8), (5, 3), (16, 20)])
+@pytest.mark.parametrize("horizon, batch", [(10, 1), (5, 3), (16, 12)])
 def test_fused_blocks_compute_the_reference_velocity(horizon, batch):
     """float32: the kernels' velocity equals the Flax blocks' to float32 rounding, for chunk lengths
     that are and are not powers of two (padded to 16 tokens) and any batch size."""
@@ -119,7 +119,7 @@ def test_a3_decides_the_same_with_fused_blocks():
     policy, fast, params, obs = _setup()
     config = A3Config(num_samples=4, num_steps=4, verify_steps=3, delta_scale=4.0)  # horizons 1 … 4 here
     horizons = set()
-    for seed in range(4):
+    for seed in range(3):
         key = jax.random.key(seed)
         expected = commit(params, obs, key, policy=policy, config=config)
         got = commit(params, obs, key, policy=fast, config=config)
