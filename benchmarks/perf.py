@@ -313,7 +313,9 @@ def main() -> None:
     parser.add_argument("--preset", default=None, help="model preset (default: large on GPU, small on CPU)")
     parser.add_argument("--horizons", default="10,20,50")
     parser.add_argument("--samples", type=int, default=8)
-    parser.add_argument("--variants", default=",".join(VARIANTS), help=f"of {', '.join(VARIANTS)}")
+    gpu_only = () if jax.default_backend() == "gpu" else ("fused_cast",)  # elsewhere Pallas interprets it
+    parser.add_argument("--variants", default=",".join(v for v in VARIANTS if v not in gpu_only),
+                        help=f"of {', '.join(VARIANTS)} (default: all; fused_cast on a GPU only)")
     parser.add_argument("--repeats", type=int, default=100)
     parser.add_argument("--no-profile", action="store_true", help="skip the profiler's kernel count")
     parser.add_argument("--torch", default=None, help="report: torch_reference.py's results JSON")
