@@ -23,9 +23,8 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from a3_jax import A3Config, commit, models
+from a3_jax import commit, models
 from a3_jax.models import fused
 from a3_jax.provenance import provenance
 from a3_jax.sample import sample_chunks
@@ -49,17 +48,6 @@ def batched_velocity(policy, params):
     return run
 
 
-def median_ms(fn, args, repeats: int) -> float:
-    for _ in range(3):
-        jax.block_until_ready(fn(*args))
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        times.append(time.perf_counter() - start)
-    return 1e3 * float(np.median(times))
-
-
 def run_check(args) -> dict:
     rows = []
     for horizon in [int(h) for h in args.horizons.split(",")]:
@@ -74,11 +62,10 @@ def run_check(args) -> dict:
             obs = models.make_obs(jax.random.normal(keys[0], (32,)))
             x = jax.random.normal(keys[1], (batch, horizon, 7))
             t = jnp.float32(0.6)
-            truth = exact(obs, x, t)
+            truth, fast = exact(obs, x, t), kernels(obs, x, t)
             row = {"horizon": horizon, "batch": batch, "velocity_max_abs": float(jnp.max(jnp.abs(truth))),
                    "xla_error": float(jnp.max(jnp.abs(xla(obs, x, t) - truth))),
-                   "fused_error": float(jnp.max(jnp.abs(kernels(obs, x, t) - truth)))}
-            row["finite"] = bool(jnp.all(jnp.isfinite(kernels(obs, x, t))))
+                   "fused_error": float(jnp.max(jnp.abs(fast - truth))), "finite": bool(jnp.all(jnp.isfinite(fast)))}
             rows.append(row)
             print(json.dumps(row), flush=True)
     rows.append(decisions(args.policy, args.decisions))
@@ -132,22 +119,16 @@ def decision_ms(policy, params, horizon: int, repeats: int) -> dict:
     ctx_velocity = lambda o: (lambda x, t, c=policy.encode(params, o): policy.velocity(params, c, x, t))  # noqa: E731
     programs = {"commit": jax.jit(lambda o, k: commit(params, o, k, policy=policy).actions),
                 "plain": jax.jit(lambda o, k: sample_chunks(ctx_velocity(o), k, 1, horizon, 7, 10))}
+    import perf  # benchmarks/perf.py, beside this script (its directory is on the path)
+    args_for = lambda i: (observations[i], keys[i])  # noqa: E731
     row = {}
     for name, fn in programs.items():
         start = time.perf_counter()
-        jax.block_until_ready(fn(observations[0], keys[0]))
+        jax.block_until_ready(fn(*args_for(0)))
         row[f"{name}_first_call_s"] = time.perf_counter() - start
-        for i in range(3):
-            jax.block_until_ready(fn(observations[i], keys[i]))
-        times = []
-        for i in range(repeats):
-            start = time.perf_counter()
-            jax.block_until_ready(fn(observations[i], keys[i]))
-            times.append(time.perf_counter() - start)
-        row[f"{name}_ms"] = 1e3 * float(np.median(times))
+        row[f"{name}_ms"] = perf.median_ms(fn, args_for, repeats)
     if jax.default_backend() == "gpu":
-        import perf  # benchmarks/perf.py, beside this script (its directory is on the path)
-        found = perf.kernel_profile(programs["commit"], lambda i: (observations[i], keys[i]))
+        found = perf.kernel_profile(programs["commit"], args_for)
         row.update({f"commit_{key}": value for key, value in (found or {}).items()})
     return row
 

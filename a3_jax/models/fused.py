@@ -335,11 +335,16 @@ def _fused_blocks(config: ModelConfig, settings: tuple) -> Callable:
         weights_batched, x_batched, *shared = in_batched
         if x_batched and not any(jax.tree.leaves(weights_batched)) and not any(shared):
             return _batched_once(config, settings)(weights, x, prefix_k, prefix_v, modulation), True
-        args = (weights, x, prefix_k, prefix_v, modulation)
-        axes = jax.tree.map(lambda batched: 0 if batched else None, tuple(in_batched))
-        return jax.vmap(reference, in_axes=axes, axis_size=axis_size)(*args), True
+        return _vmapped(reference, axis_size, in_batched, (weights, x, prefix_k, prefix_v, modulation))
 
     return blocks
+
+
+def _vmapped(fn: Callable, axis_size: int, in_batched, args: tuple) -> tuple[Array, bool]:
+    """A custom batching rule's fallback: `fn` vmapped over the arguments `in_batched` marks (their
+    batch axis leading, as the rule receives them); the output batched."""
+    axes = jax.tree.map(lambda batched: 0 if batched else None, tuple(in_batched))
+    return jax.vmap(fn, in_axes=axes, axis_size=axis_size)(*args), True
 
 
 @functools.lru_cache(maxsize=None)
@@ -355,9 +360,7 @@ def _batched_once(config: ModelConfig, settings: tuple) -> Callable:
 
     @run.def_vmap
     def rule(axis_size, in_batched, weights, x, prefix_k, prefix_v, modulation):
-        args = (weights, x, prefix_k, prefix_v, modulation)
-        axes = jax.tree.map(lambda batched: 0 if batched else None, tuple(in_batched))
         inner = jax.vmap(reference, in_axes=(None, 0, None, None, None))
-        return jax.vmap(inner, in_axes=axes, axis_size=axis_size)(*args), True
+        return _vmapped(inner, axis_size, in_batched, (weights, x, prefix_k, prefix_v, modulation))
 
     return run
